@@ -1,0 +1,5 @@
+import sys
+
+from g4splat.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""The job runner: stages, checkpoints, progress, cancellation, the manifest."""
