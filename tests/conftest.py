@@ -30,3 +30,7 @@ def shared_data() -> Path:
 @pytest.fixture(scope="session")
 def repo_root() -> Path:
     return REPO_ROOT
+
+
+# Real-process fixtures (redis_server, redis_url, dead_redis_url) for every test package.
+pytest_plugins = ["fixtures.redis_server"]

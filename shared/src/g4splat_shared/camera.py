@@ -27,13 +27,15 @@ class CameraModel(str, Enum):
     SIMPLE_RADIAL = "SIMPLE_RADIAL"
     RADIAL = "RADIAL"
     OPENCV = "OPENCV"
+    FULL_OPENCV = "FULL_OPENCV"  # read and written only with k4 = k5 = k6 = 0 (no rational term)
 
 
 @dataclass(frozen=True)
 class Distortion:
     """OpenCV-style distortion coefficients (k1, k2, p1, p2, k3), zeros where unused.
 
-    SIMPLE_RADIAL fills k1; RADIAL fills k1, k2; OPENCV fills k1, k2, p1, p2.
+    SIMPLE_RADIAL fills k1; RADIAL fills k1, k2; OPENCV fills k1, k2, p1, p2; FULL_OPENCV
+    also fills k3.
     """
 
     k1: float = 0.0
@@ -231,3 +233,62 @@ def intrinsics_from_fov(width: int, height: int, fov_x_degrees: float) -> np.nda
     """[3, 3] K with square pixels, principal point at the image centre."""
     f = width / (2.0 * np.tan(np.radians(fov_x_degrees) / 2.0))
     return np.array([[f, 0.0, width / 2.0], [0.0, f, height / 2.0], [0.0, 0.0, 1.0]])
+
+
+def quaternion_to_rotation(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices from unit quaternions in (w, x, y, z) order, COLMAP's order.
+
+    Args:
+        q: [..., 4]; normalised here, so any non-zero scale is accepted.
+    Returns:
+        [..., 3, 3] rotation matrices.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    rows = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+
+
+def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions (w, x, y, z) with w >= 0 from rotation matrices.
+
+    Uses the largest of the four candidate denominators (Shepperd's method), so the result is
+    accurate to machine precision for every rotation, including 180-degree ones.
+
+    Args:
+        R: [..., 3, 3] rotation matrices.
+    Returns:
+        [..., 4] quaternions.
+    """
+    R = np.asarray(R, dtype=np.float64)
+    if R.shape[-2:] != (3, 3):
+        raise ValueError(f"R must be [..., 3, 3], got {R.shape}")
+    m = R.reshape(-1, 3, 3)
+    trace = np.trace(m, axis1=1, axis2=2)
+    diag = np.diagonal(m, axis1=1, axis2=2)
+    # 4*w^2, 4*x^2, 4*y^2, 4*z^2 up to the common factor; the largest gives a stable division.
+    squares = np.stack([1 + trace, 1 + 2 * diag[:, 0] - trace, 1 + 2 * diag[:, 1] - trace,
+                        1 + 2 * diag[:, 2] - trace], axis=1)
+    pick = np.argmax(squares, axis=1)
+    q = np.empty((m.shape[0], 4))
+    for k in range(4):
+        sel = pick == k
+        r = m[sel]
+        s = 2.0 * np.sqrt(squares[sel, k])
+        big = s / 4.0
+        wx = (r[:, 2, 1] - r[:, 1, 2]) / s
+        wy = (r[:, 0, 2] - r[:, 2, 0]) / s
+        wz = (r[:, 1, 0] - r[:, 0, 1]) / s
+        xy = (r[:, 0, 1] + r[:, 1, 0]) / s
+        xz = (r[:, 0, 2] + r[:, 2, 0]) / s
+        yz = (r[:, 1, 2] + r[:, 2, 1]) / s
+        components = [[big, wx, wy, wz], [wx, big, xy, xz], [wy, xy, big, yz], [wz, xz, yz, big]]
+        q[sel] = np.stack(components[k], axis=1)
+    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return q.reshape(R.shape[:-2] + (4,))

@@ -4,6 +4,11 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from g4splat.eval.config import EvalConfig
+from g4splat.mesh.config import MeshConfig
+from g4splat.poses.config import PosesConfig
+from g4splat.train.config import TrainConfig
+
 
 class PipelineConfig(BaseModel):
     """Every setting of a job; saved resolved in `manifest.json` so any run can be repeated.
@@ -15,3 +20,16 @@ class PipelineConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     device: str = Field("cpu", description="torch device the stages run on ('cpu' or 'cuda').")
+    poses: PosesConfig = Field(
+        default_factory=PosesConfig, description="Training/test views and initial points (poses stage)."
+    )
+    mesh: MeshConfig = Field(
+        default_factory=MeshConfig, description="TSDF fusion of rendered depth and mesh cleaning."
+    )
+    eval: EvalConfig = Field(
+        default_factory=EvalConfig, description="Metrics against ground truth (g4splat eval)."
+    )
+    train: TrainConfig = Field(
+        default_factory=TrainConfig,
+        description="2DGS surfel training with the 2DGS, MAtCha and G4Splat losses (train stage).",
+    )

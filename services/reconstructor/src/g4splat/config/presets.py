@@ -8,10 +8,42 @@ from g4splat_shared.enums import Preset
 
 from g4splat.config.pipeline import PipelineConfig
 
+# Surfel training budgets. cpu: a 5-view 640x480 scene at half resolution in minutes on two
+# cores; every iteration-valued setting is the paper's scaled by 2000 / 7000.
+_TRAIN_CPU: dict[str, Any] = {
+    "iterations": 2000,
+    "downscale": 2.0,
+    "max_surfels": 300_000,
+    "sh_increase_interval": 300,
+    "densify_from": 150,
+    "densify_until": 1000,
+    "opacity_reset_interval": 860,
+    "distortion_from": 430,
+    "normal_consistency_from": 1000,
+    "structure_decay_interval": 290,
+    "depth_order_schedule": ((430, 1.0), (860, 0.1), (1290, 0.01), (1710, 0.001)),
+}
+# test: tens of iterations on tiny images, seconds.
+_TRAIN_TEST: dict[str, Any] = {
+    "iterations": 30,
+    "downscale": 8.0,
+    "max_surfels": 20_000,
+    "history_interval": 5,
+    "sh_increase_interval": 10,
+    "densify_from": 10,
+    "densify_until": 20,
+    "densification_interval": 10,
+    "opacity_reset_interval": 15,
+    "distortion_from": 5,
+    "normal_consistency_from": 10,
+    "structure_decay_interval": 10,
+    "depth_order_schedule": ((5, 1.0), (15, 0.1)),
+}
+
 PRESETS: dict[Preset, dict[str, Any]] = {
     Preset.PAPER: {},
-    Preset.CPU: {},
-    Preset.TEST: {},
+    Preset.CPU: {"eval": {"samples": 200_000}, "train": _TRAIN_CPU},
+    Preset.TEST: {"eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST},
 }
 
 

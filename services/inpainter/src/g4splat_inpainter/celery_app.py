@@ -1,0 +1,70 @@
+"""The inpaint worker's Celery app: queues ``inpaint.<backend>``, models loaded once per process.
+
+Run one worker process per GPU (concurrency 1): each process loads the models of the backends
+it serves when it starts (`worker_process_init`) and keeps them for every request.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+
+from celery import Celery
+from celery.signals import worker_process_init
+from g4splat_shared.enums import InpainterBackend
+from g4splat_shared.inpaint_protocol import INPAINT_TASK, inpaint_queue
+
+from g4splat_inpainter.backends import BackendUnavailable
+from g4splat_inpainter.handler import BackendPool, handle_request
+from g4splat_inpainter.settings import InpainterSettings
+
+log = logging.getLogger(__name__)
+
+_pool: BackendPool | None = None
+
+
+def make_inpaint_celery(settings: InpainterSettings) -> Celery:
+    """The app serving `settings.inpaint_backends`, with the task `g4splat.inpaint` registered."""
+    app = Celery("g4splat_inpainter", broker=settings.redis_url, set_as_current=False)
+    app.conf.update(
+        task_acks_late=True,
+        task_reject_on_worker_lost=True,
+        worker_prefetch_multiplier=1,
+        task_ignore_result=True,
+        task_serializer="json",
+        accept_content=["json"],
+        broker_transport_options={"visibility_timeout": settings.visibility_timeout_s},
+        broker_connection_retry_on_startup=True,
+    )
+
+    @app.task(name=INPAINT_TASK)
+    def inpaint(request_ref: str) -> str:
+        result = handle_request(settings.artifact_root, request_ref, _process_pool(settings))
+        return result.request_id
+
+    def preload(**_: object) -> None:
+        _preload(settings)
+
+    worker_process_init.connect(preload, weak=False)
+    return app
+
+
+def queues_for(backends: Sequence[InpainterBackend]) -> list[str]:
+    return [inpaint_queue(backend) for backend in backends]
+
+
+def _process_pool(settings: InpainterSettings) -> BackendPool:
+    global _pool
+    if _pool is None:
+        _pool = BackendPool(settings.weights_dir, settings.inpaint_device)
+    return _pool
+
+
+def _preload(settings: InpainterSettings) -> None:
+    pool = _process_pool(settings)
+    for backend in settings.inpaint_backends:
+        try:
+            pool.get(backend)
+        except BackendUnavailable as exc:
+            # Requests for it are answered with this refusal; the worker keeps serving the others.
+            log.error("inpainter %s unavailable: %s", backend.value, exc)

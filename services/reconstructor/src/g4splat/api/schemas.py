@@ -1,0 +1,155 @@
+"""What the API accepts and returns (the OpenAPI schema is generated from these models)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Literal
+
+from g4splat_shared.artifact_store import ARTIFACT_ARCHIVES
+from g4splat_shared.enums import InpainterBackend, Method, Preset
+from g4splat_shared.jobs import InputKind, JobError, JobRecord, JobStatus, StageTiming
+from pydantic import BaseModel, Field
+
+MAX_SEED = 2**31 - 1
+MAX_VIEWS = 10_000
+MAX_PAGE = 200
+
+
+class JobCreate(BaseModel):
+    """Options of a new job (multipart form fields, or one JSON `options` field).
+
+    Unknown names are refused by the route, which sees the whole form (this model also
+    parses the form, whose other fields are the files).
+    """
+
+    method: Method | None = Field(None, description="Which pipeline runs; the server default when omitted.")
+    preset: Preset | None = Field(None, description="Compute budget; the server default when omitted.")
+    views: int | None = Field(
+        None, ge=1, le=MAX_VIEWS, description="Number of spread-out training views to pick; all when omitted."
+    )
+    inpainter: InpainterBackend | None = Field(
+        None, description="Inpainting backend of the generative loop; the pipeline default when omitted."
+    )
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="Seed of every random stage.")
+
+
+class InputPublic(BaseModel):
+    """The accepted upload."""
+
+    kind: InputKind = Field(description="A scene folder (images, optionally poses) or a video.")
+    files: int = Field(description="Number of files stored.")
+    images: int = Field(description="Number of images (0 for a video).")
+    bytes: int = Field(description="Total stored size in bytes.")
+    posed: bool = Field(description="Whether poses came with the upload (sparse/0 or transforms.json).")
+
+
+class ArtifactPublic(BaseModel):
+    """One downloadable output."""
+
+    name: str = Field(description="File name, e.g. 'mesh.glb'.")
+    size: int | None = Field(description="Size in bytes; null for an archive that is built on first download.")
+    sha256: str | None = Field(description="SHA-256 (hex), also the ETag; null for an archive not yet built.")
+    url: str = Field(description="Download path (supports Range, ETag and If-None-Match).")
+
+
+class JobPublic(BaseModel):
+    """A job as its owner sees it."""
+
+    id: str = Field(description="Job id (32 hex digits).")
+    status: JobStatus = Field(description="Where the job is in its life.")
+    method: Method = Field(description="Which pipeline runs.")
+    preset: Preset = Field(description="Compute budget.")
+    seed: int = Field(description="Seed of every random stage.")
+    views: int | None = Field(description="Training views requested; null keeps all.")
+    inpainter: InpainterBackend | None = Field(description="Inpainting backend; null: the pipeline default.")
+    input: InputPublic = Field(description="The accepted upload.")
+    created_at: datetime = Field(description="UTC creation time.")
+    updated_at: datetime = Field(description="UTC time of the latest change.")
+    stage: str | None = Field(description="The stage running now (or the last one that ran).")
+    progress: float = Field(ge=0.0, le=1.0, description="Overall progress, 0..1.")
+    stages: list[StageTiming] = Field(description="Per-stage status and timings, in pipeline order.")
+    error: JobError | None = Field(description="Why the job failed (status 'failed' only).")
+    cancel_requested: bool = Field(description="A cancel was asked for; a running job stops at its next check.")
+    attempts: int = Field(description="How many times a worker has started the job.")
+    artifacts: list[ArtifactPublic] = Field(description="Outputs available for download.")
+    url: str = Field(description="Path of this job.")
+    events_url: str = Field(description="Path of this job's server-sent events stream.")
+
+    @classmethod
+    def from_record(cls, record: JobRecord, archives: list[str]) -> JobPublic:
+        """`archives`: names from `ARTIFACT_ARCHIVES` whose source folder exists."""
+        base = f"/v1/jobs/{record.id}"
+        artifacts = [
+            ArtifactPublic(name=a.name, size=a.size, sha256=a.sha256, url=f"{base}/artifacts/{a.name}")
+            for a in record.artifacts
+        ]
+        artifacts += [
+            ArtifactPublic(name=name, size=None, sha256=None, url=f"{base}/artifacts/{name}")
+            for name in ARTIFACT_ARCHIVES
+            if name in archives
+        ]
+        return cls(
+            id=record.id,
+            status=record.status,
+            method=record.method,
+            preset=record.preset,
+            seed=record.seed,
+            views=record.views,
+            inpainter=record.inpainter,
+            input=InputPublic(
+                kind=record.input.kind,
+                files=record.input.files,
+                images=record.input.images,
+                bytes=record.input.bytes,
+                posed=record.input.posed,
+            ),
+            created_at=record.created_at,
+            updated_at=record.updated_at,
+            stage=record.stage,
+            progress=record.progress,
+            stages=record.stages,
+            error=record.error,
+            cancel_requested=record.cancel_requested,
+            attempts=record.attempts,
+            artifacts=artifacts,
+            url=base,
+            events_url=f"{base}/events",
+        )
+
+
+class JobsPublic(BaseModel):
+    """One page of the caller's jobs, newest first."""
+
+    data: list[JobPublic] = Field(description="The jobs on this page.")
+    count: int = Field(description="How many jobs the caller has in all.")
+    limit: int = Field(description="Page size asked for.")
+    offset: int = Field(description="Position of the first job of this page.")
+    next_offset: int | None = Field(description="Offset of the next page; null on the last page.")
+
+
+class ErrorDetail(BaseModel):
+    code: str = Field(description="Stable machine-readable reason, e.g. 'corrupt_image' or 'upload_too_large'.")
+    message: str = Field(description="What went wrong and what to do, in one line.")
+
+
+class ErrorPublic(BaseModel):
+    """The body of every error response."""
+
+    error: ErrorDetail = Field(description="The error.")
+
+
+class HealthPublic(BaseModel):
+    status: Literal["ok"] = Field("ok", description="Always 'ok': the process answers.")
+
+
+class ReadinessPublic(BaseModel):
+    """Whether the API can serve: 200 when every dependency answers, 503 otherwise."""
+
+    status: Literal["ready", "unavailable"] = Field(description="'ready' when every check passed.")
+    redis: bool = Field(description="Redis (broker and events) answered PING.")
+    artifact_store: bool = Field(description="The artifact store root is there and writable.")
+
+
+def error_responses(*statuses: int) -> dict[int | str, dict[str, object]]:
+    """OpenAPI `responses` entries documenting the error body for `statuses`."""
+    return {status: {"model": ErrorPublic} for status in statuses}

@@ -1,0 +1,201 @@
+"""Surface metrics between two point sets: distances, F-score, normal consistency.
+
+Definitions matched (from the released evaluation code of Atlas / MonoSDF, which G4Splat's
+tables follow, and of Occupancy Networks for normals):
+
+- Accuracy = mean distance from each predicted point to its nearest ground-truth point;
+  Completeness = mean distance from each ground-truth point to its nearest predicted point;
+  Chamfer distance = (Accuracy + Completeness) / 2.
+- Precision = fraction of predicted points with nearest-gt distance strictly below the threshold;
+  Recall = the same from ground truth to prediction; F-score = 2 P R / (P + R), 0 when both are 0.
+- Normal accuracy = mean |cos| between the normal of each predicted point and the normal of its
+  nearest ground-truth point; Normal completeness = the same from ground truth to prediction;
+  Normal consistency = their mean. The absolute value makes the metric blind to orientation,
+  since reconstructed meshes are not consistently oriented.
+
+Distances are reported in cm, precision / recall / F-score in percent; inputs are in metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+_M_TO_CM = 100.0
+
+
+@dataclass(frozen=True)
+class NearestNeighbours:
+    """For each query point, its nearest reference point.
+
+    Attributes:
+        distance: [N] Euclidean distance, in the units of the points.
+        index: [N] index into the reference points.
+    """
+
+    distance: np.ndarray
+    index: np.ndarray
+
+
+@dataclass(frozen=True)
+class DistanceMetrics:
+    """Distance metrics between a predicted and a ground-truth surface.
+
+    Attributes:
+        accuracy_cm: mean prediction-to-gt distance.
+        completeness_cm: mean gt-to-prediction distance.
+        chamfer_cm: mean of the two.
+        precision_pct, recall_pct, fscore_pct: at `threshold_cm`, in percent.
+        threshold_cm: the F-score threshold.
+        pred_points, gt_points: how many points each side had.
+    """
+
+    accuracy_cm: float
+    completeness_cm: float
+    chamfer_cm: float
+    precision_pct: float
+    recall_pct: float
+    fscore_pct: float
+    threshold_cm: float
+    pred_points: int
+    gt_points: int
+
+
+@dataclass(frozen=True)
+class NormalMetrics:
+    """Normal agreement between a predicted and a ground-truth surface, each in [0, 1].
+
+    Attributes:
+        normal_accuracy: mean |cos| from prediction to its nearest gt point.
+        normal_completeness: mean |cos| from gt to its nearest predicted point.
+        normal_consistency: mean of the two.
+        pred_points, gt_points: how many oriented points each side had.
+    """
+
+    normal_accuracy: float
+    normal_completeness: float
+    normal_consistency: float
+    pred_points: int
+    gt_points: int
+
+
+def _as_points(points: np.ndarray, name: str) -> np.ndarray:
+    points = np.asarray(points, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"{name} must be [N, 3], got {points.shape}")
+    if len(points) == 0:
+        raise ValueError(f"{name} is empty")
+    return points
+
+
+def nearest_neighbours(query: np.ndarray, reference: np.ndarray) -> NearestNeighbours:
+    """Nearest reference point of every query point, with a KD-tree (O(N log M)).
+
+    Args:
+        query: [N, 3] points.
+        reference: [M, 3] points, M >= 1.
+    Returns:
+        NearestNeighbours with [N] distances and [N] indices into `reference`.
+    """
+    query = _as_points(query, "query")
+    reference = _as_points(reference, "reference")
+    distance, index = cKDTree(reference).query(query, k=1, workers=-1)
+    return NearestNeighbours(distance=distance, index=index.astype(np.int64))
+
+
+def nearest_neighbours_brute_force(query: np.ndarray, reference: np.ndarray) -> NearestNeighbours:
+    """The slow, obviously correct twin of `nearest_neighbours` (O(N M) memory in chunks)."""
+    query = _as_points(query, "query")
+    reference = _as_points(reference, "reference")
+    distances, indices = [], []
+    for start in range(0, len(query), 1024):
+        block = query[start : start + 1024]
+        squared = ((block[:, None, :] - reference[None, :, :]) ** 2).sum(axis=-1)
+        nearest = squared.argmin(axis=1)
+        indices.append(nearest)
+        distances.append(np.sqrt(squared[np.arange(len(block)), nearest]))
+    return NearestNeighbours(distance=np.concatenate(distances), index=np.concatenate(indices))
+
+
+def _fscore(precision: float, recall: float) -> float:
+    if precision + recall == 0.0:
+        return 0.0
+    return 2.0 * precision * recall / (precision + recall)
+
+
+def distance_metrics(
+    pred_points: np.ndarray, gt_points: np.ndarray, threshold_m: float = 0.05
+) -> DistanceMetrics:
+    """Accuracy, completeness, Chamfer distance and F-score between two point sets.
+
+    Args:
+        pred_points: [N, 3] points on the predicted surface, metres.
+        gt_points: [M, 3] points on the ground-truth surface, metres.
+        threshold_m: F-score distance threshold in metres (default 5 cm, as in G4Splat).
+    Returns:
+        DistanceMetrics in cm and percent.
+    """
+    if threshold_m <= 0:
+        raise ValueError(f"threshold_m must be positive, got {threshold_m}")
+    to_gt = nearest_neighbours(pred_points, gt_points).distance
+    to_pred = nearest_neighbours(gt_points, pred_points).distance
+    accuracy = float(to_gt.mean())
+    completeness = float(to_pred.mean())
+    precision = float((to_gt < threshold_m).mean())
+    recall = float((to_pred < threshold_m).mean())
+    return DistanceMetrics(
+        accuracy_cm=accuracy * _M_TO_CM,
+        completeness_cm=completeness * _M_TO_CM,
+        chamfer_cm=0.5 * (accuracy + completeness) * _M_TO_CM,
+        precision_pct=100.0 * precision,
+        recall_pct=100.0 * recall,
+        fscore_pct=100.0 * _fscore(precision, recall),
+        threshold_cm=threshold_m * _M_TO_CM,
+        pred_points=len(to_gt),
+        gt_points=len(to_pred),
+    )
+
+
+def _unit(normals: np.ndarray, name: str, count: int) -> np.ndarray:
+    normals = np.asarray(normals, dtype=np.float64)
+    if normals.shape != (count, 3):
+        raise ValueError(f"{name} must be [{count}, 3], got {normals.shape}")
+    length = np.linalg.norm(normals, axis=1, keepdims=True)
+    if np.any(length == 0):
+        raise ValueError(f"{name} has zero-length normals")
+    return normals / length
+
+
+def normal_metrics(
+    pred_points: np.ndarray,
+    pred_normals: np.ndarray,
+    gt_points: np.ndarray,
+    gt_normals: np.ndarray,
+) -> NormalMetrics:
+    """Normal accuracy, completeness and consistency between two oriented point sets.
+
+    Args:
+        pred_points: [N, 3] predicted surface points.
+        pred_normals: [N, 3] their normals (any length but zero, any orientation).
+        gt_points: [M, 3] ground-truth surface points.
+        gt_normals: [M, 3] their normals.
+    Returns:
+        NormalMetrics, each value in [0, 1].
+    """
+    pred_points = _as_points(pred_points, "pred_points")
+    gt_points = _as_points(gt_points, "gt_points")
+    pred_normals = _unit(pred_normals, "pred_normals", len(pred_points))
+    gt_normals = _unit(gt_normals, "gt_normals", len(gt_points))
+    to_gt = nearest_neighbours(pred_points, gt_points).index
+    to_pred = nearest_neighbours(gt_points, pred_points).index
+    accuracy = float(np.abs((pred_normals * gt_normals[to_gt]).sum(axis=1)).mean())
+    completeness = float(np.abs((gt_normals * pred_normals[to_pred]).sum(axis=1)).mean())
+    return NormalMetrics(
+        normal_accuracy=accuracy,
+        normal_completeness=completeness,
+        normal_consistency=0.5 * (accuracy + completeness),
+        pred_points=len(pred_points),
+        gt_points=len(gt_points),
+    )

@@ -1,0 +1,1 @@
+"""Surface extraction: TSDF fusion of rendered depth, component cleaning, a shaded preview."""

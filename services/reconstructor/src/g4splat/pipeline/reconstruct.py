@@ -1,0 +1,117 @@
+"""The one entry point of a reconstruction job, shared by `g4splat run` and the worker."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from g4splat_shared.enums import InpainterBackend, Method, Preset
+
+from g4splat.config import resolve_config
+from g4splat.config.pipeline import PipelineConfig
+from g4splat.errors import UserError
+from g4splat.pipeline.context import JobContext, ProgressSink, SilentProgress
+from g4splat.pipeline.manifest import Manifest
+from g4splat.pipeline.methods import INPAINTING_METHODS, stages_for
+from g4splat.pipeline.runner import run_stages
+
+
+def default_device() -> str:
+    """'cuda' when torch sees a GPU, else 'cpu'."""
+    import torch
+
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+def job_config(
+    preset: Preset,
+    *,
+    views: int | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> PipelineConfig:
+    """The resolved config of a job: paper defaults, preset, then `overrides`.
+
+    `device` becomes 'cuda' when a GPU is present unless `overrides` names it; `views` sets
+    `poses.views`.
+    """
+    merged: dict[str, Any] = {k: (dict(v) if isinstance(v, dict) else v) for k, v in (overrides or {}).items()}
+    merged.setdefault("device", default_device())
+    if views is not None:
+        merged.setdefault("poses", {})["views"] = views
+    try:
+        return resolve_config(preset, merged)
+    except ValueError as exc:
+        raise UserError(f"invalid configuration: {_one_line(exc)}", code="bad_config") from exc
+
+
+def run_reconstruction(
+    input_path: Path,
+    out_dir: Path,
+    *,
+    method: Method,
+    preset: Preset,
+    seed: int,
+    views: int | None = None,
+    inpainter: InpainterBackend | None = None,
+    progress: ProgressSink | None = None,
+    is_canceled: Callable[[], bool] | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> Manifest:
+    """Reconstruct the scene at `input_path` into `out_dir` (layout in ARCHITECTURE.md).
+
+    Resumable: stages whose done marker exists under `out_dir/work/done` are skipped, so calling
+    it again with the same arguments after a crash or a cancel continues where it stopped.
+
+    Args:
+        input_path: a scene folder in the contract layout (posed: `sparse/0` or `transforms.json`).
+        out_dir: the job folder; created if absent.
+        method: the pipeline; only the methods of `g4splat.pipeline.methods` exist.
+        preset: the compute budget.
+        seed: seeds every random stage.
+        views: number of training views (`split-N.json` when the scene has one, else N spread views).
+        inpainter: the generative backend, for methods that inpaint (ignored, with a note, otherwise).
+        progress: receives stage starts, fractions and ends.
+        is_canceled: polled inside long loops; when it returns True the job stops.
+        overrides: nested {section: {field: value}} applied after the preset.
+    Returns:
+        The final manifest (also saved as `out_dir/manifest.json`).
+    Raises:
+        UserError: bad input (missing scene, unposed scene, too few points, bad options).
+        JobCanceled: `is_canceled()` turned true.
+    """
+    input_path = Path(input_path)
+    if not input_path.exists():
+        raise UserError(f"input not found: {input_path}", code="input_missing")
+    if not input_path.is_dir():
+        raise UserError(
+            f"{input_path} is a file; video and zip input need the ingest stage, which lands with "
+            "the geometry front-end: pass a scene folder (images/ + sparse/0 or transforms.json)",
+            code="input_unsupported",
+        )
+    if views is not None and views < 1:
+        raise UserError(f"--views must be at least 1, got {views}", code="bad_views")
+    stages = stages_for(method)
+    config = job_config(Preset(preset), views=views, overrides=overrides)
+    ctx = JobContext(
+        scene_dir=input_path.resolve(),
+        out_dir=Path(out_dir).resolve(),
+        config=config,
+        method=Method(method),
+        preset=Preset(preset),
+        seed=seed,
+        progress=progress or SilentProgress(),
+        is_canceled=is_canceled or (lambda: False),
+    )
+    if inpainter is not None and ctx.method not in INPAINTING_METHODS:
+        ctx.note(f"inpainter {InpainterBackend(inpainter).value} unused: method {ctx.method.value} does not inpaint")
+    try:
+        return run_stages(ctx, stages)
+    except ValueError as exc:
+        if not ctx.current_stage:
+            raise UserError(_one_line(exc), code="out_dir_taken") from exc
+        raise
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())

@@ -1,0 +1,42 @@
+"""Stage `points`: the initial sparse points, from the scene's points3D or triangulated.
+
+Triangulation uses the training views only (the held-out views must not leak into the
+reconstruction); COLMAP's working files stay in `work/points/colmap/`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from g4splat.errors import UserError
+from g4splat.pipeline.context import JobContext
+from g4splat.poses.points_file import write_points
+from g4splat.poses.stage import load_posed_scene
+from g4splat.poses.triangulate import triangulate_known_poses
+from g4splat.poses.views import PosedViews
+
+
+class SparsePointsStage:
+    name = "points"
+
+    def run(self, ctx: JobContext) -> dict[str, Any]:
+        config = ctx.config.poses
+        views = PosedViews.load(ctx.out_dir)
+        scene = load_posed_scene(ctx.scene_dir)
+        if scene.points is not None and len(scene.points) > 0:
+            points, source, extra = scene.points, "points3D", {}
+            ctx.note("initial points from the scene's points3D (made from all its images, not only the training views)")
+        else:
+            ctx.report(0.0, f"triangulating {len(views.train)} training views")
+            result = triangulate_known_poses(
+                views.train, ctx.stage_dir(self.name) / "colmap", config.triangulation, seed=ctx.seed
+            )
+            points, source, extra = result.points, "triangulated", result.summary()
+        if len(points) < config.min_points:
+            raise UserError(
+                f"too few initial points: {len(points)} {source} (need {config.min_points}); the "
+                "training views share too little texture or overlap",
+                code="too_few_points",
+            )
+        write_points(ctx.out_dir, points)
+        return {"source": source, **extra, "points": len(points)}

@@ -1,0 +1,18 @@
+"""The reconstruct worker's Celery task: a thin wrapper, ids in, outcome out."""
+
+from __future__ import annotations
+
+from celery import Celery
+
+from g4splat.core.settings import Settings
+from g4splat.worker.celery_app import RECONSTRUCT_QUEUE, RECONSTRUCT_TASK
+from g4splat.worker.runtime import run_job_for
+
+
+def register_tasks(app: Celery, settings: Settings) -> None:
+    """Register `g4splat.reconstruct` on `app`, bound to `settings`."""
+
+    @app.task(name=RECONSTRUCT_TASK, queue=RECONSTRUCT_QUEUE, acks_late=True, reject_on_worker_lost=True, ignore_result=True)
+    def reconstruct(job_id: str) -> str:
+        """Run (or resume, or skip) job `job_id`; the job record holds the result."""
+        return run_job_for(settings, job_id).outcome.value
