@@ -91,17 +91,18 @@ stop_one() {
   [ -f "$file" ] || return 0
   pid=$(cat "$file")
   if kill -0 "$pid" 2>/dev/null; then
-    # TERM lets a worker finish its job (warm shutdown); past the grace period the job is cut
-    # and the reconciler of the next start picks it up again.
-    kill -TERM -- "-$pid" 2>/dev/null || kill -TERM "$pid" 2>/dev/null || true
+    # TERM to the leader only: a Celery worker then finishes its running job (warm shutdown)
+    # and stops its pool itself. Past the grace period the group is killed; the job's lease
+    # then names a dead process and the reconciler of the next start runs it again.
+    kill -TERM "$pid" 2>/dev/null || true
     deadline=$((SECONDS + STOP_GRACE_S))
     while kill -0 "$pid" 2>/dev/null && [ $SECONDS -lt $deadline ]; do sleep 0.2; done
     if kill -0 "$pid" 2>/dev/null; then
       echo "serve: $name did not stop within ${STOP_GRACE_S} s; killing it"
-      kill -KILL -- "-$pid" 2>/dev/null || kill -KILL "$pid" 2>/dev/null || true
     fi
     echo "serve: stopped $name"
   fi
+  kill -KILL -- "-$pid" 2>/dev/null || true
   rm -f "$file"
 }
 

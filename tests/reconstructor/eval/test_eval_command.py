@@ -23,7 +23,12 @@ def write_plane(path, z: float = 0.0, cells: int = 50) -> None:
     xs, ys = np.meshgrid(ticks, ticks, indexing="ij")
     vertices = np.stack([xs.ravel(), ys.ravel(), np.full(xs.size, z)], axis=1)
     idx = np.arange((cells + 1) ** 2).reshape(cells + 1, cells + 1)
-    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    a, b, c, d = (
+        idx[:-1, :-1].ravel(),
+        idx[1:, :-1].ravel(),
+        idx[1:, 1:].ravel(),
+        idx[:-1, 1:].ravel(),
+    )
     triangles = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
     mesh = o3d.geometry.TriangleMesh(
         o3d.utility.Vector3dVector(vertices), o3d.utility.Vector3iVector(triangles)
@@ -70,12 +75,17 @@ def full_out(tmp_path, scene):
         stem = name.removesuffix(".png")
         gt = np.asarray(Image.open(scene / "images" / name).convert("RGB"))
         Image.fromarray(noisy(gt, seed)).save(out / "renders" / "test" / f"{stem}.png")
-        np.save(out / "depth" / "test" / f"{stem}.npy", 1.1 * np.load(scene / "gt" / "depth" / f"{stem}.npy"))
+        np.save(
+            out / "depth" / "test" / f"{stem}.npy",
+            1.1 * np.load(scene / "gt" / "depth" / f"{stem}.npy"),
+        )
     return out
 
 
 def run_eval(out, scene, *extra) -> dict:
-    assert main(["eval", "--pred", str(out), "--scene", str(scene), "--preset", "test", *extra]) == 0
+    assert (
+        main(["eval", "--pred", str(out), "--scene", str(scene), "--preset", "test", *extra]) == 0
+    )
     return json.loads((out / "metrics.json").read_text())
 
 
@@ -96,7 +106,10 @@ def test_full_output_gets_every_metric(full_out, scene, monkeypatch, capsys):
     rendering = doc["rendering"]
     assert set(rendering["views"]) == {"b", "c"}
     for stem in ("b", "c"):
-        pred = np.asarray(Image.open(full_out / "renders/test" / f"{stem}.png"), dtype=np.float64) / 255
+        pred = (
+            np.asarray(Image.open(full_out / "renders/test" / f"{stem}.png"), dtype=np.float64)
+            / 255
+        )
         gt = np.asarray(Image.open(scene / "images" / f"{stem}.png"), dtype=np.float64) / 255
         expected = -10 * math.log10(((pred - gt) ** 2).mean())
         assert rendering["views"][stem]["psnr_db"] == pytest.approx(expected)
@@ -124,9 +137,13 @@ def test_lpips_is_reported_when_weights_are_found(full_out, scene, tmp_path):
     torch.manual_seed(0)
     model = LpipsVGG()
     torch.save(model.features.state_dict(), folder / "vgg16_features.pth")
-    torch.save({f"lin{k}.model.1.weight": lin.weight.abs() for k, lin in enumerate(model.lin)},
-               folder / "vgg.pth")
-    doc = run_eval(full_out, scene, "--weights-dir", str(tmp_path / "weights"), "--protocol", "reference")
+    torch.save(
+        {f"lin{k}.model.1.weight": lin.weight.abs() for k, lin in enumerate(model.lin)},
+        folder / "vgg.pth",
+    )
+    doc = run_eval(
+        full_out, scene, "--weights-dir", str(tmp_path / "weights"), "--protocol", "reference"
+    )
     values = [doc["rendering"]["views"][s]["lpips_vgg"] for s in ("b", "c")]
     assert all(math.isfinite(v) and v > 0 for v in values)
     assert doc["rendering"]["mean"]["lpips_vgg"] == pytest.approx(np.mean(values))

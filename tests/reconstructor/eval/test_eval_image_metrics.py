@@ -56,8 +56,14 @@ def test_ssim_map_matches_scikit_image_away_from_borders(kind):
     else:
         pred = np.clip(gt + np.random.default_rng(5).normal(0, 0.1, gt.shape), 0, 1)
     _, reference = structural_similarity(
-        pred, gt, channel_axis=2, gaussian_weights=True, sigma=1.5,
-        use_sample_covariance=False, data_range=1.0, full=True,
+        pred,
+        gt,
+        channel_axis=2,
+        gaussian_weights=True,
+        sigma=1.5,
+        use_sample_covariance=False,
+        data_range=1.0,
+        full=True,
     )
     ours = ssim_map(pred, gt)
     pad = 5
@@ -68,8 +74,13 @@ def test_mean_ssim_over_the_interior_equals_scikit_image():
     gt = smooth_image(6, shape=(128, 160, 3))
     pred = np.clip(gt + np.random.default_rng(6).normal(0, 0.05, gt.shape), 0, 1)
     reference = structural_similarity(
-        pred, gt, channel_axis=2, gaussian_weights=True, sigma=1.5,
-        use_sample_covariance=False, data_range=1.0,
+        pred,
+        gt,
+        channel_axis=2,
+        gaussian_weights=True,
+        sigma=1.5,
+        use_sample_covariance=False,
+        data_range=1.0,
     )
     # scikit-image averages the map without its 5-pixel border; 3DGS (and `ssim`) keep the
     # zero-padded border in the mean, so the two scalars differ by the border alone.

@@ -30,7 +30,8 @@ def save_random_weights(folder, seed: int = 0, torchvision_names: bool = False) 
     else:
         torch.save(model.features.state_dict(), folder / "vgg16_features.pth")
     torch.save(
-        {f"lin{k}.model.1.weight": lin.weight for k, lin in enumerate(model.lin)}, folder / "vgg.pth"
+        {f"lin{k}.model.1.weight": lin.weight for k, lin in enumerate(model.lin)},
+        folder / "vgg.pth",
     )
     return model
 

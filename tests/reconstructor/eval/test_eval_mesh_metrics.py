@@ -31,7 +31,9 @@ def grid_plane(size_m: float = 1.0, cells: int = 100) -> SurfaceMesh:
     return SurfaceMesh(vertices=vertices, triangles=triangles)
 
 
-def moved(mesh: SurfaceMesh, rotation: np.ndarray | None = None, shift=(0.0, 0.0, 0.0)) -> SurfaceMesh:
+def moved(
+    mesh: SurfaceMesh, rotation: np.ndarray | None = None, shift=(0.0, 0.0, 0.0)
+) -> SurfaceMesh:
     rotation = np.eye(3) if rotation is None else rotation
     return SurfaceMesh(mesh.vertices @ rotation.T + np.asarray(shift), mesh.triangles)
 

@@ -16,6 +16,7 @@ from g4splat.train.losses import (
     face_camera,
     mean_curvature,
     normal_prior_loss,
+    normals_from_depth,
     pixel_rays,
     rgb_loss,
     step_schedule,
@@ -196,6 +197,19 @@ def sphere_depth_and_normals(radius: float, distance: float) -> tuple[torch.Tens
     normals = torch.nn.functional.normalize(points - c, dim=-1)
     depth = torch.where(hit, points[..., 2], torch.full_like(t, float("nan")))
     return depth, normals, hit
+
+
+def test_normals_from_depth_recover_plane_and_sphere_normals_facing_the_camera():
+    n = torch.nn.functional.normalize(torch.tensor([0.3, -0.2, -1.0], dtype=torch.float64), dim=0)
+    depth = -2.0 / (pixel_rays(H, W, K) @ n)
+    normals, ok = normals_from_depth(depth, K, torch.ones(H, W, dtype=torch.bool))
+    assert ok[1:-1, 1:-1].all() and not ok[:, 0].any()
+    assert torch.allclose(normals[ok], n.expand(int(ok.sum()), 3), atol=1e-9)
+
+    sphere_depth, sphere_normals, hit = sphere_depth_and_normals(1.0, 3.0)
+    normals, ok = normals_from_depth(sphere_depth, K, hit)
+    assert ok.sum() > 200 and not ok[~hit].any()
+    assert ((normals[ok] * sphere_normals[ok]).sum(-1) > 0.99).all()  # finite differences at the rim
 
 
 def test_mean_curvature_of_a_plane_is_zero():

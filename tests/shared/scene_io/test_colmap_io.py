@@ -47,8 +47,7 @@ def test_round_trip_every_camera_model(tmp_path: Path, ext: str, model: CameraMo
     np.testing.assert_allclose(model_read.points.xyz, points.xyz, atol=1e-9, rtol=0)
     np.testing.assert_array_equal(model_read.points.rgb, points.rgb)
     np.testing.assert_allclose(model_read.points.error, points.error, atol=1e-9, rtol=0)
-    if ext == "txt" or model != CameraModel.FULL_OPENCV:
-        assert model_names_in(tmp_path, ext) == {model.value}
+    assert model_names_in(tmp_path, ext) == {model.value}
 
 
 def test_binary_wins_and_text_and_binary_agree(tmp_path: Path) -> None:
@@ -69,10 +68,11 @@ def test_identical_intrinsics_share_one_colmap_camera(tmp_path: Path) -> None:
     other = random_camera(rng, CameraModel.PINHOLE, "c.jpg")
     cams = [base, Camera(base.K, base.width, base.height, other.world_to_camera, "b.jpg"), other]
     write_colmap_text(tmp_path, cams)
-    lines = [l for l in (tmp_path / "cameras.txt").read_text().splitlines() if not l.startswith("#")]
+    text = (tmp_path / "cameras.txt").read_text()
+    lines = [line for line in text.splitlines() if not line.startswith("#")]
     assert len(lines) == 2
-    images = [l.split() for l in (tmp_path / "images.txt").read_text().splitlines()
-              if l and not l.startswith("#")]
+    images = [line.split() for line in (tmp_path / "images.txt").read_text().splitlines()
+              if line and not line.startswith("#")]
     camera_of = {fields[9]: fields[8] for fields in images}
     assert camera_of["a.jpg"] == camera_of["b.jpg"] != camera_of["c.jpg"]
 
@@ -100,7 +100,8 @@ def test_colmap_half_pixel_convention_on_a_known_point(tmp_path: Path) -> None:
 
     write_colmap_text(tmp_path / "out", model.cameras, model.points, model.observations,
                       model.keypoints)
-    assert "1 SIMPLE_PINHOLE 100 80 100.0 50.0 40.0" in (tmp_path / "out" / "cameras.txt").read_text()
+    written = (tmp_path / "out" / "cameras.txt").read_text()
+    assert "1 SIMPLE_PINHOLE 100 80 100.0 50.0 40.0" in written
     assert "50.0 40.0 7" in (tmp_path / "out" / "images.txt").read_text()
 
 

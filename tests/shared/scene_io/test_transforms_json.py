@@ -102,7 +102,8 @@ def test_per_frame_intrinsics_override(tmp_path: Path) -> None:
         "fl_x": 100.0, "w": 100, "h": 80, "k1": 0.1,
         "frames": [
             {"file_path": "a.jpg", "transform_matrix": np.eye(4).tolist()},
-            {"file_path": "b.jpg", "fl_x": 120.0, "k1": 0.0, "transform_matrix": np.eye(4).tolist()},
+            {"file_path": "b.jpg", "fl_x": 120.0, "k1": 0.0,
+             "transform_matrix": np.eye(4).tolist()},
         ],
     })
     a, b = (f.camera for f in read_transforms_json(path, skip_missing_images=False))

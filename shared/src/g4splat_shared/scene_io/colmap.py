@@ -136,7 +136,9 @@ def _model_from_records(records: ModelRecords, folder: Path) -> ColmapModel:
     cameras, observations, keypoints = [], {}, {}
     for image in sorted(records.images, key=lambda im: im.name):
         if image.camera_id not in cameras_by_id:
-            raise ValueError(f"{folder}: image {image.name!r} uses unknown camera {image.camera_id}")
+            raise ValueError(
+                f"{folder}: image {image.name!r} uses unknown camera {image.camera_id}"
+            )
         if image.name in observations:
             raise ValueError(f"{folder}: image name {image.name!r} appears twice")
         cameras.append(camera_from_records(cameras_by_id[image.camera_id], image))
@@ -145,7 +147,9 @@ def _model_from_records(records: ModelRecords, folder: Path) -> ColmapModel:
         keypoints[image.name] = image.xys[seen].astype(np.float64) - COLMAP_PIXEL_OFFSET
     pts = records.points
     points = SparsePoints(xyz=pts.xyz, rgb=pts.rgb, error=pts.error, ids=pts.ids)
-    return ColmapModel(cameras=cameras, points=points, observations=observations, keypoints=keypoints)
+    return ColmapModel(
+        cameras=cameras, points=points, observations=observations, keypoints=keypoints
+    )
 
 
 def _records_for(

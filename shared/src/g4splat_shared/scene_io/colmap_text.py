@@ -63,11 +63,15 @@ def read_images_text(path: Path) -> list[ImageRecord]:
         # The name is the rest of the line: COLMAP allows spaces in image names.
         fields = line.strip().split(maxsplit=9)
         if len(fields) != 10:
-            raise ValueError(f"{path}:{number}: expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME")
+            raise ValueError(
+                f"{path}:{number}: expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME"
+            )
         _, points_line = next(lines, (number + 1, ""))
         values = points_line.split()
         if len(values) % 3:
-            raise ValueError(f"{path}:{number + 1}: POINTS2D must come in (X, Y, POINT3D_ID) triples")
+            raise ValueError(
+                f"{path}:{number + 1}: POINTS2D must come in (X, Y, POINT3D_ID) triples"
+            )
         triples = np.array(values, dtype=np.float64).reshape(-1, 3)
         records.append(
             ImageRecord(
@@ -124,7 +128,8 @@ def write_text_model(folder: Path, model: ModelRecords) -> None:
         f"# Number of cameras: {len(model.cameras)}",
     ]
     cams += [
-        f"{c.camera_id} {c.model.value} {c.width} {c.height} {_fmt(c.params)}" for c in model.cameras
+        f"{c.camera_id} {c.model.value} {c.width} {c.height} {_fmt(c.params)}"
+        for c in model.cameras
     ]
     atomic_write_text(folder / "cameras.txt", "\n".join(cams) + "\n")
 

@@ -102,7 +102,9 @@ def read_depth_png_mm(path: Path, invalid: int = DEPTH_INVALID_MM) -> np.ndarray
     with Image.open(path) as im:
         raw = np.asarray(im)
     if raw.ndim != 2 or raw.dtype not in (np.uint16, np.int32, np.uint32):
-        raise ValueError(f"{path}: expected a single-channel 16-bit depth PNG, got {raw.dtype} {raw.shape}")
+        raise ValueError(
+            f"{path}: expected a single-channel 16-bit depth PNG, got {raw.dtype} {raw.shape}"
+        )
     depth = raw.astype(np.float32) / 1000.0
     depth[raw == invalid] = 0.0
     return depth

@@ -109,10 +109,10 @@ def _read_poses(root: Path, image_names: list[str]) -> tuple[dict[str, Camera] |
     else:
         return None, None
     by_name = {c.name: c for c in cameras if c.name in present}
-    if cameras and not by_name:
+    if not by_name:
+        example = f" (e.g. {cameras[0].name!r})" if cameras else ""
         raise ValueError(
-            f"{source}: none of its {len(cameras)} image names (e.g. {cameras[0].name!r}) "
-            f"is in {root / 'images'}"
+            f"{source}: none of its {len(cameras)} image names{example} is in {root / 'images'}"
         )
     return by_name, points
 

@@ -84,7 +84,7 @@ def _camera_from(intrinsics: dict[str, Any], c2w_gl: np.ndarray, name: str, imag
     if model not in _PERSPECTIVE_MODELS:
         raise ValueError(f"{where}: camera_model {model!r} is not a perspective (OpenCV) model")
     if float(intrinsics.get("k4", 0.0)) != 0.0:
-        raise ValueError(f"{where}: k4 is only meaningful for fisheye models, which are not supported")
+        raise ValueError(f"{where}: k4 belongs to fisheye models, which are not supported")
     if "w" in intrinsics and "h" in intrinsics:
         width, height = int(intrinsics["w"]), int(intrinsics["h"])
     elif image.exists():
@@ -105,7 +105,9 @@ def _camera_from(intrinsics: dict[str, Any], c2w_gl: np.ndarray, name: str, imag
         fy = fx
     cx = float(intrinsics.get("cx", width / 2.0)) - TRANSFORMS_PIXEL_OFFSET
     cy = float(intrinsics.get("cy", height / 2.0)) - TRANSFORMS_PIXEL_OFFSET
-    distortion = Distortion(**{k: float(intrinsics.get(k, 0.0)) for k in ("k1", "k2", "p1", "p2", "k3")})
+    distortion = Distortion(
+        **{k: float(intrinsics.get(k, 0.0)) for k in ("k1", "k2", "p1", "p2", "k3")}
+    )
     return Camera(
         K=np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]),
         width=width,
@@ -140,7 +142,7 @@ def read_transforms_json(path: Path, skip_missing_images: bool = True) -> list[T
     frames, names = [], set()
     for index, frame in enumerate(meta["frames"]):
         where = f"{path} frame {index}"
-        if not isinstance(frame, dict) or "file_path" not in frame or "transform_matrix" not in frame:
+        if not (isinstance(frame, dict) and {"file_path", "transform_matrix"} <= frame.keys()):
             raise ValueError(f"{where}: needs file_path and transform_matrix")
         image = _resolve_image(path.parent, str(frame["file_path"]))
         if skip_missing_images and not image.exists():
@@ -150,7 +152,8 @@ def read_transforms_json(path: Path, skip_missing_images: bool = True) -> list[T
         names.add(image.name)
         intrinsics = {**shared, **{k: frame[k] for k in _INTRINSIC_KEYS if k in frame}}
         c2w = _camera_to_world(frame["transform_matrix"], where)
-        frames.append(TransformsFrame(_camera_from(intrinsics, c2w, image.name, image, where), image))
+        camera = _camera_from(intrinsics, c2w, image.name, image, where)
+        frames.append(TransformsFrame(camera, image))
     return frames
 
 

@@ -42,7 +42,7 @@ _TRAIN_TEST: dict[str, Any] = {
 
 PRESETS: dict[Preset, dict[str, Any]] = {
     Preset.PAPER: {},
-    Preset.CPU: {"eval": {"samples": 200_000}, "train": _TRAIN_CPU},
+    Preset.CPU: {"train": _TRAIN_CPU},
     Preset.TEST: {"eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST},
 }
 

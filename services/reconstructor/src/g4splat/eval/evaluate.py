@@ -207,19 +207,24 @@ def _read_rgb(path: Path) -> np.ndarray:
         return np.asarray(image.convert("RGB"))
 
 
-def _lpips_model(config: EvalConfig) -> tuple[Any, str | None]:
-    """The LPIPS network, or None and the reason it is absent."""
+LpipsFn = Callable[[np.ndarray, np.ndarray], float]
+
+
+def _lpips_metric(config: EvalConfig) -> tuple[LpipsFn | None, str | None]:
+    """LPIPS-VGG as a function of two [H, W, 3] images in [0, 1], or None and why it is absent."""
     if config.weights_dir is None:
         return None, (
             "LPIPS weights not found: no weights folder configured (set G4SPLAT_WEIGHTS_DIR or "
             f"--weights-dir; LPIPS reads <weights_dir>/{LPIPS_SUBDIR}/)"
         )
-    from g4splat.eval.lpips_vgg import LpipsWeightsMissing, load_lpips_vgg
+    # torch loads only when there are weights to run.
+    from g4splat.eval.lpips_vgg import LpipsWeightsMissing, load_lpips_vgg, lpips_distance
 
     try:
-        return load_lpips_vgg(Path(config.weights_dir) / LPIPS_SUBDIR), None
+        model = load_lpips_vgg(Path(config.weights_dir) / LPIPS_SUBDIR)
     except (LpipsWeightsMissing, ValueError) as exc:
         return None, str(exc)
+    return (lambda pred, gt: lpips_distance(model, pred, gt, config.lpips_input)), None
 
 
 def _rendering_part(
@@ -243,7 +248,7 @@ def _rendering_part(
     for name in names:
         if name not in present:
             absent[f"rendering.views.{Path(name).stem}"] = f"no render at {renders[name]}"
-    model, lpips_reason = _lpips_model(config)
+    lpips, lpips_reason = _lpips_metric(config)
     if lpips_reason is not None:
         absent["rendering.lpips_vgg"] = lpips_reason
     views: dict[str, ViewRendering] = {}
@@ -253,23 +258,22 @@ def _rendering_part(
         gt = np.asarray(scene.read_image(name))[..., :3]
         if gt.shape[:2] != pred.shape[:2]:
             # As G4Splat's image_eval.py: the photo is resized to the render.
-            gt = np.asarray(Image.fromarray(gt).resize(pred.shape[1::-1], Image.LANCZOS))
+            resized = Image.fromarray(gt).resize(pred.shape[1::-1], Image.Resampling.LANCZOS)
+            gt = np.asarray(resized)
             notes.append(f"{name}: photo resized to the render's {pred.shape[1]}x{pred.shape[0]}")
         pred_f, gt_f = to_unit_float(pred), to_unit_float(gt)
-        lpips_value = None
-        if model is not None:
-            from g4splat.eval.lpips_vgg import lpips_distance
-
-            lpips_value = lpips_distance(model, pred_f, gt_f, config.lpips_input)
-        views[Path(name).stem] = ViewRendering(
+        view = ViewRendering(
             psnr_db=psnr(pred_f, gt_f),
             ssim=ssim(pred_f, gt_f, config.ssim_window, config.ssim_sigma),
-            lpips_vgg=lpips_value,
+            lpips_vgg=None if lpips is None else lpips(pred_f, gt_f),
         )
+        if math.isinf(view.psnr_db):
+            notes.append(f"{name}: render equals the photo, PSNR is infinite (null in JSON)")
+        views[Path(name).stem] = view
     mean = ViewRendering(
         psnr_db=float(np.mean([v.psnr_db for v in views.values()])),
         ssim=float(np.mean([v.ssim for v in views.values()])),
-        lpips_vgg=None if model is None else float(np.mean([v.lpips_vgg for v in views.values()])),
+        lpips_vgg=None if lpips is None else float(np.mean([v.lpips_vgg for v in views.values()])),
     )
     return RenderingReport(views=views, mean=mean)
 

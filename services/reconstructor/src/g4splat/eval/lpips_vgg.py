@@ -72,7 +72,9 @@ class LpipsVGG(nn.Module):
     def __init__(self) -> None:
         super().__init__()
         self.features = vgg16_features()
-        self.lin = nn.ModuleList(nn.Conv2d(c, 1, kernel_size=1, bias=False) for c in _TAPPED_CHANNELS)
+        self.lin = nn.ModuleList(
+            nn.Conv2d(c, 1, kernel_size=1, bias=False) for c in _TAPPED_CHANNELS
+        )
         self.register_buffer("shift", torch.tensor(_SHIFT).view(1, 3, 1, 1))
         self.register_buffer("scale", torch.tensor(_SCALE).view(1, 3, 1, 1))
         self.requires_grad_(False)

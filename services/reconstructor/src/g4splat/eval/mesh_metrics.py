@@ -137,10 +137,20 @@ def distance_metrics(
     Returns:
         DistanceMetrics in cm and percent.
     """
+    return distance_metrics_from_neighbours(
+        nearest_neighbours(pred_points, gt_points),
+        nearest_neighbours(gt_points, pred_points),
+        threshold_m,
+    )
+
+
+def distance_metrics_from_neighbours(
+    pred_to_gt: NearestNeighbours, gt_to_pred: NearestNeighbours, threshold_m: float = 0.05
+) -> DistanceMetrics:
+    """`distance_metrics` from neighbours already found (distances in metres)."""
     if threshold_m <= 0:
         raise ValueError(f"threshold_m must be positive, got {threshold_m}")
-    to_gt = nearest_neighbours(pred_points, gt_points).distance
-    to_pred = nearest_neighbours(gt_points, pred_points).distance
+    to_gt, to_pred = pred_to_gt.distance, gt_to_pred.distance
     accuracy = float(to_gt.mean())
     completeness = float(to_pred.mean())
     precision = float((to_gt < threshold_m).mean())
@@ -184,18 +194,34 @@ def normal_metrics(
     Returns:
         NormalMetrics, each value in [0, 1].
     """
-    pred_points = _as_points(pred_points, "pred_points")
-    gt_points = _as_points(gt_points, "gt_points")
-    pred_normals = _unit(pred_normals, "pred_normals", len(pred_points))
-    gt_normals = _unit(gt_normals, "gt_normals", len(gt_points))
-    to_gt = nearest_neighbours(pred_points, gt_points).index
-    to_pred = nearest_neighbours(gt_points, pred_points).index
-    accuracy = float(np.abs((pred_normals * gt_normals[to_gt]).sum(axis=1)).mean())
-    completeness = float(np.abs((gt_normals * pred_normals[to_pred]).sum(axis=1)).mean())
+    return normal_metrics_from_neighbours(
+        pred_normals,
+        gt_normals,
+        nearest_neighbours(pred_points, gt_points),
+        nearest_neighbours(gt_points, pred_points),
+    )
+
+
+def normal_metrics_from_neighbours(
+    pred_normals: np.ndarray,
+    gt_normals: np.ndarray,
+    pred_to_gt: NearestNeighbours,
+    gt_to_pred: NearestNeighbours,
+) -> NormalMetrics:
+    """`normal_metrics` from neighbours already found: [N, 3] and [M, 3] normals, the
+    neighbours of the N predicted and of the M ground-truth points."""
+    pred_normals = _unit(pred_normals, "pred_normals", len(pred_to_gt.index))
+    gt_normals = _unit(gt_normals, "gt_normals", len(gt_to_pred.index))
+    if len(pred_to_gt.index) and pred_to_gt.index.max() >= len(gt_normals):
+        raise ValueError("pred_to_gt indexes past the ground-truth normals")
+    if len(gt_to_pred.index) and gt_to_pred.index.max() >= len(pred_normals):
+        raise ValueError("gt_to_pred indexes past the predicted normals")
+    accuracy = float(np.abs((pred_normals * gt_normals[pred_to_gt.index]).sum(axis=1)).mean())
+    completeness = float(np.abs((gt_normals * pred_normals[gt_to_pred.index]).sum(axis=1)).mean())
     return NormalMetrics(
         normal_accuracy=accuracy,
         normal_completeness=completeness,
         normal_consistency=0.5 * (accuracy + completeness),
-        pred_points=len(pred_points),
-        gt_points=len(gt_points),
+        pred_points=len(pred_normals),
+        gt_points=len(gt_normals),
     )

@@ -9,7 +9,10 @@ from g4splat.eval.mesh_metrics import (
     DistanceMetrics,
     NormalMetrics,
     distance_metrics,
+    distance_metrics_from_neighbours,
+    nearest_neighbours,
     normal_metrics,
+    normal_metrics_from_neighbours,
 )
 from g4splat.eval.mesh_sampling import SurfaceMesh, sample_surface, voxel_downsample
 
@@ -66,26 +69,33 @@ def evaluate_mesh_pair(
         )
         pred_samples = sample_surface(pred, config.normal_samples, seed)
         gt_samples = sample_surface(gt, config.normal_samples, seed)
-        voxel_cm: float | None = config.downsample_voxel_m * _M_TO_CM
-        count = config.normal_samples
-    elif protocol is MeshProtocol.SAMPLES:
+        normals = normal_metrics(
+            pred_samples.points, pred_samples.normals, gt_samples.points, gt_samples.normals
+        )
+        return MeshEvaluation(
+            protocol=protocol,
+            distances=distances,
+            normals=normals,
+            downsample_voxel_cm=config.downsample_voxel_m * _M_TO_CM,
+            samples_per_mesh=config.normal_samples,
+            seed=seed,
+        )
+    if protocol is MeshProtocol.SAMPLES:
         pred_samples = sample_surface(pred, config.samples, seed)
         gt_samples = sample_surface(gt, config.samples, seed)
-        distances = distance_metrics(
-            pred_samples.points, gt_samples.points, config.fscore_threshold_m
+        # One search each way serves the distances and the normals.
+        pred_to_gt = nearest_neighbours(pred_samples.points, gt_samples.points)
+        gt_to_pred = nearest_neighbours(gt_samples.points, pred_samples.points)
+        return MeshEvaluation(
+            protocol=protocol,
+            distances=distance_metrics_from_neighbours(
+                pred_to_gt, gt_to_pred, config.fscore_threshold_m
+            ),
+            normals=normal_metrics_from_neighbours(
+                pred_samples.normals, gt_samples.normals, pred_to_gt, gt_to_pred
+            ),
+            downsample_voxel_cm=None,
+            samples_per_mesh=config.samples,
+            seed=seed,
         )
-        voxel_cm = None
-        count = config.samples
-    else:
-        raise ValueError(f"evaluate one protocol at a time, got {protocol.value!r}")
-    normals = normal_metrics(
-        pred_samples.points, pred_samples.normals, gt_samples.points, gt_samples.normals
-    )
-    return MeshEvaluation(
-        protocol=protocol,
-        distances=distances,
-        normals=normals,
-        downsample_voxel_cm=voxel_cm,
-        samples_per_mesh=count,
-        seed=seed,
-    )
+    raise ValueError(f"evaluate one protocol at a time, got {protocol.value!r}")

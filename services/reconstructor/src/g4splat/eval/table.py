@@ -33,7 +33,7 @@ def _rows(title: str, header: list[str], body: list[list[str]]) -> list[str]:
     widths = [max(len(row[i]) for row in [header, *body]) for i in range(len(header))]
     lines = [title]
     for row in [header, *body]:
-        cells = [row[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(row[1:], widths[1:])]
+        cells = [row[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(row[1:], widths[1:], strict=True)]
         lines.append("  " + "  ".join(cells).rstrip())
     return lines
 
@@ -56,7 +56,9 @@ def format_table(doc: dict[str, Any]) -> str:
         if part is None:
             continue
         body = [[label, _cell(part["mean"].get(key), digits)] for key, label, digits in rows]
-        lines += _rows(f"{section} (mean of {part['num_views']} test views)", ["metric", "mean"], body)
+        lines += _rows(
+            f"{section} (mean of {part['num_views']} test views)", ["metric", "mean"], body
+        )
     absent = doc.get("absent") or {}
     if absent:
         lines.append("absent")

@@ -127,3 +127,10 @@ def evenly_spaced(items: Sequence[Any], count: int | None) -> list[Any]:
         return []
     index = np.round(np.linspace(0, len(items) - 1, count)).astype(int)
     return [items[i] for i in index]
+
+
+def downscaled(camera: Camera, downscale: float) -> Camera:
+    """`camera` at 1/downscale resolution, rounded as `g4splat.train.views.resize_view` rounds."""
+    if downscale == 1.0:
+        return camera
+    return camera.resized(max(1, round(camera.width / downscale)), max(1, round(camera.height / downscale)))

@@ -97,8 +97,9 @@ def project_surfels(
         near, far: centre depths outside (near, far) are culled.
         alpha_min: pairs below this alpha are skipped; sets the coverage radius.
         lowpass_radius_px: standard deviation of the screen-space low-pass filter, pixels.
-        screen_offset: [N, 2] pixel shift of each centre at fixed depth, normally zeros that
-            require grad: its gradient is the densification signal (see `semantics.md`).
+        screen_offset: [N, 2] pixel shift of each surfel's image at fixed depth (through the centre
+            column of M), normally zeros that require grad: its gradient is the densification
+            signal (see `semantics.md`).
     Returns:
         ProjectedSurfels.
     """
@@ -109,11 +110,12 @@ def project_surfels(
     tangents = axes[:, :, :2] * scales[:, None, :]  # [N, 3, 2]
     depths = centres[:, 2]
     centre_column = centres @ K.T  # [N, 3] = z * (mu_x, mu_y, 1)
+    means2d = centre_column[:, :2] / centre_column[:, 2:3]
     if screen_offset is not None:
+        # Shifts the ray transform only, not the low-pass centre, as 2DGS and gsplat do.
         shift = torch.cat([depths[:, None] * screen_offset, torch.zeros_like(depths[:, None])], dim=-1)
         centre_column = centre_column + shift
     transforms = torch.cat([K @ tangents, centre_column[:, :, None]], dim=-1)  # [N, 3, 3]
-    means2d = centre_column[:, :2] / centre_column[:, 2:3]
 
     normals = axes[:, :, 2]
     facing = torch.where((normals * centres).sum(-1, keepdim=True) > 0, -1.0, 1.0).to(normals.dtype)

@@ -69,6 +69,11 @@ class SynthConfig(BaseModel):
     furniture_count: tuple[int, int] = Field(
         (8, 15), description="Fewest and most furniture pieces in the room."
     )
+    min_walkable_area_m2: float = Field(
+        5.0,
+        gt=0.0,
+        description="Floor area the camera can walk on that furnishing must leave (m^2).",
+    )
     wall_art_count: tuple[int, int] = Field(
         (1, 3), description="Fewest and most framed pictures hung on the walls."
     )

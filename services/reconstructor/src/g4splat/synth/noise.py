@@ -20,7 +20,7 @@ def hash2(ix: np.ndarray, iy: np.ndarray, seed: np.ndarray) -> np.ndarray:
         ix, iy: [N] integer lattice coordinates (any integer dtype, negative allowed).
         seed: [N] or scalar integer seed.
     Returns:
-        [N] float64.
+        [N] float32.
     """
     x = (np.asarray(ix, dtype=np.int64) & 0xFFFFFFFF).astype(np.uint32)
     y = (np.asarray(iy, dtype=np.int64) & 0xFFFFFFFF).astype(np.uint32)
@@ -31,7 +31,7 @@ def hash2(ix: np.ndarray, iy: np.ndarray, seed: np.ndarray) -> np.ndarray:
     h ^= h >> np.uint32(13)
     h *= _M1
     h ^= h >> np.uint32(16)
-    return h.astype(np.float64) / 4294967296.0
+    return h.astype(np.float32) * np.float32(1.0 / 4294967296.0)
 
 
 def band_weight(frequency: np.ndarray | float, footprint: np.ndarray) -> np.ndarray:
@@ -39,7 +39,7 @@ def band_weight(frequency: np.ndarray | float, footprint: np.ndarray) -> np.ndar
 
     1 while a cycle spans at least four pixels, 0 once it spans two or fewer.
     """
-    cycles_per_pixel = np.asarray(frequency) * footprint
+    cycles_per_pixel = frequency * footprint
     return np.clip((0.5 - cycles_per_pixel) / 0.25, 0.0, 1.0)
 
 
@@ -75,14 +75,17 @@ def fbm(
     Returns:
         [N] in [0, 1], mean 0.5; unresolved octaves contribute their mean.
     """
-    total = np.zeros_like(x, dtype=np.float64)
+    total = np.zeros_like(x)
     norm = 0.0
     amplitude, frequency = 1.0, 1.0
     seed = np.asarray(seed, dtype=np.int64)
     for octave in range(octaves):
         w = band_weight(frequency, footprint)
-        layer = value_noise(x * frequency, y * frequency, seed + 7919 * octave)
-        total += amplitude * (0.5 + w * (layer - 0.5))
+        if np.any(w > 0):
+            layer = value_noise(x * frequency, y * frequency, seed + 7919 * octave)
+            total += amplitude * (0.5 + w * (layer - 0.5))
+        else:
+            total += amplitude * 0.5
         norm += amplitude
         amplitude *= gain
         frequency *= 2.0
@@ -103,7 +106,7 @@ def grid_lines(
     A line thinner than a pixel is spread over the pixel at its average coverage, so grout
     and seams fade with distance instead of flickering. All arrays [N] (or scalar), metres.
     """
-    period = np.asarray(period, dtype=np.float64)
+    period = np.asarray(period, dtype=coordinate.dtype)
     distance = np.abs(coordinate - period * np.round(coordinate / period))
     soft = np.maximum(footprint, 1e-4)
     overlap = np.minimum(distance + soft / 2, width / 2) - np.maximum(distance - soft / 2, -width / 2)

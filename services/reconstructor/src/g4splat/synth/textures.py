@@ -319,8 +319,8 @@ class MaterialTable:
         order = list(MaterialKind)
         return MaterialTable(
             kinds=np.array([order.index(m.kind) for m in materials], dtype=np.int32),
-            colors=np.array([m.colors for m in materials], dtype=np.float64).reshape(-1, 3, 3),
-            scale=np.array([m.scale for m in materials], dtype=np.float64),
+            colors=np.array([m.colors for m in materials], dtype=np.float32).reshape(-1, 3, 3),
+            scale=np.array([m.scale for m in materials], dtype=np.float32),
             seed=np.array([m.seed for m in materials], dtype=np.int64),
         )
 
@@ -338,7 +338,9 @@ def albedo(
     Returns:
         [N, 3] linear RGB in [0, 1].
     """
-    out = np.zeros((len(material), 3))
+    out = np.zeros((len(material), 3), dtype=np.float32)
+    uv = uv.astype(np.float32)
+    footprint = footprint.astype(np.float32)
     kinds = table.kinds[material]
     for index, kind in enumerate(MaterialKind):
         mask = kinds == index

@@ -165,6 +165,28 @@ def unproject_depth(depth: Tensor, K: Tensor) -> Tensor:
     return pixel_rays(depth.shape[0], depth.shape[1], K).to(depth) * depth[..., None]
 
 
+def normals_from_depth(depth: Tensor, K: Tensor, valid: Tensor) -> tuple[Tensor, Tensor]:
+    """Camera-frame unit normals of a z-depth map by central differences (2DGS `depth_to_normal`).
+
+    Args:
+        depth: [H, W] z-depth; K: [3, 3]; valid: [H, W] bool.
+    Returns:
+        normals [H, W, 3] facing the camera (0 where undefined), and their validity [H, W]:
+        the pixel and its four neighbours valid, not on the border.
+    """
+    points = unproject_depth(torch.where(valid, depth, torch.ones_like(depth)), K)
+    du = points[1:-1, 2:] - points[1:-1, :-2]
+    dv = points[2:, 1:-1] - points[:-2, 1:-1]
+    inner = F.normalize(torch.linalg.cross(dv, du, dim=-1), dim=-1)
+    v = valid.bool()
+    inner_valid = v[1:-1, 1:-1] & v[1:-1, 2:] & v[1:-1, :-2] & v[2:, 1:-1] & v[:-2, 1:-1]
+    normals = torch.zeros(depth.shape + (3,), dtype=depth.dtype, device=depth.device)
+    normals_valid = torch.zeros_like(v)
+    normals[1:-1, 1:-1] = torch.where(inner_valid[..., None], inner, torch.zeros_like(inner))
+    normals_valid[1:-1, 1:-1] = inner_valid
+    return face_camera(normals, K), normals_valid
+
+
 def mean_curvature(normals: Tensor, points: Tensor, valid: Tensor) -> tuple[Tensor, Tensor]:
     """Curvature k1 + k2 (twice the mean curvature, the surface divergence of the normal field).
 

@@ -4,7 +4,7 @@ import os
 
 import numpy as np
 import pytest
-import textured_box_room as room
+from fixtures import box_room as room
 
 from g4splat.poses.config import TriangulationConfig
 from g4splat.poses.triangulate import triangulate_known_poses

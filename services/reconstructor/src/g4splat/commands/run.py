@@ -1,0 +1,127 @@
+"""`g4splat run --input SCENE --out OUT ...`: reconstruct a scene (a thin CLI around
+`g4splat.pipeline.reconstruct.run_reconstruction`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from g4splat_shared.enums import InpainterBackend, Method, Preset
+
+from g4splat.errors import UserError
+
+OUTPUTS = (
+    "mesh.ply",
+    "mesh.glb",
+    "mesh.obj",
+    "splats.ply",
+    "splats_3dgs.ply",
+    "cameras",
+    "renders/test",
+    "depth/test",
+    "renders/mesh_preview.png",
+    "metrics.json",
+    "manifest.json",
+)
+BACKENDS = ("cpu", "torch", "gsplat")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from g4splat.pipeline.methods import available_methods, default_method
+
+    methods = ", ".join(m.value for m in available_methods())
+    parser = subparsers.add_parser(
+        "run",
+        help="reconstruct a scene into an output folder",
+        description="Reconstruct SCENE into OUT (mesh, surfels, cameras, test renders, metrics). "
+        "Rerunning with the same --out resumes: finished stages are skipped.",
+    )
+    parser.add_argument("--input", required=True, type=Path, metavar="SCENE", help="scene folder")
+    parser.add_argument("--out", required=True, type=Path, metavar="OUT", help="output folder")
+    parser.add_argument(
+        "--method",
+        default=default_method().value,
+        help=f"pipeline (available: {methods}; default {default_method().value})",
+    )
+    parser.add_argument(
+        "--preset",
+        choices=[p.value for p in Preset],
+        help="compute budget (default: paper with a GPU, cpu without)",
+    )
+    parser.add_argument("--views", type=int, metavar="N", help="number of training views")
+    parser.add_argument(
+        "--inpainter", choices=[b.value for b in InpainterBackend], help="generative backend (methods that inpaint)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of every random stage (default 0)")
+    parser.add_argument("--backend", choices=BACKENDS, help="rasterizer backend (default: the preset's)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.FIELD=VALUE",
+        help="override one config field (VALUE parsed as JSON, else taken as text); repeatable",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.set_defaults(func=run)
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """`["mesh.resolution=256", "device=cpu"]` -> {"mesh": {"resolution": 256}, "device": "cpu"}."""
+    overrides: dict[str, Any] = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise UserError(f"--set expects SECTION.FIELD=VALUE, got {item!r}", code="bad_override")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        *sections, field = key.split(".")
+        target = overrides
+        for section in sections:
+            target = target.setdefault(section, {})
+            if not isinstance(target, dict):
+                raise UserError(f"--set {key}: {section} is a field, not a section", code="bad_override")
+        target[field] = value
+    return overrides
+
+
+def run(args: argparse.Namespace) -> int:
+    from g4splat.pipeline.cli_progress import TqdmProgress
+    from g4splat.pipeline.context import SilentProgress
+    from g4splat.pipeline.reconstruct import default_device, run_reconstruction
+
+    try:
+        method = Method(args.method)
+    except ValueError:
+        from g4splat.pipeline.methods import available_methods
+
+        names = ", ".join(m.value for m in available_methods())
+        raise UserError(f"unknown method {args.method!r}; available: {names}", code="unknown_method") from None
+    preset = Preset(args.preset) if args.preset else (Preset.PAPER if default_device() == "cuda" else Preset.CPU)
+    overrides = parse_overrides(args.set)
+    if args.backend is not None:
+        if args.backend == "gsplat" and default_device() != "cuda":
+            raise UserError("--backend gsplat needs a CUDA GPU; use cpu or torch", code="no_gpu")
+        overrides.setdefault("raster", {})["backend"] = args.backend
+    manifest = run_reconstruction(
+        args.input,
+        args.out,
+        method=method,
+        preset=preset,
+        seed=args.seed,
+        views=args.views,
+        inpainter=InpainterBackend(args.inpainter) if args.inpainter else None,
+        progress=SilentProgress() if args.quiet else TqdmProgress(),
+        overrides=overrides,
+    )
+    out: Path = args.out
+    print(f"g4splat run: {method.value} ({preset.value}) finished in {sum(s.seconds or 0.0 for s in manifest.stages):.1f} s")
+    for name in OUTPUTS:
+        if (out / name).exists():
+            print(f"  {out / name}")
+    for note in manifest.notes:
+        print(f"  note: {note}")
+    return 0

@@ -1,0 +1,56 @@
+"""Stage `mesh`: render depth and colour at the training views, fuse, clean, export, preview.
+
+Writes `mesh.ply`, `mesh.glb`, `mesh.obj` and `renders/mesh_preview.png`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from g4splat_shared.atomic import atomic_write_with
+from PIL import Image
+
+from g4splat.export.mesh_files import write_mesh_files
+from g4splat.mesh.extract import depth_view, extract_mesh
+from g4splat.mesh.preview import preview_camera, render_mesh_preview
+from g4splat.mesh.surfel_render import render_surfels, usable_backend
+from g4splat.pipeline.context import JobContext
+from g4splat.poses.views import PosedViews, downscaled
+
+PREVIEW_FILE = "renders/mesh_preview.png"
+
+
+class MeshStage:
+    name = "mesh"
+
+    def run(self, ctx: JobContext) -> dict[str, Any]:
+        from g4splat.train.checkpoint import load_checkpoint
+        from g4splat.train.stage import CHECKPOINT_FILE
+
+        config = ctx.config.mesh
+        train = ctx.config.train
+        model, _ = load_checkpoint(ctx.out_dir / CHECKPOINT_FILE)
+        backend = usable_backend(train.backend, ctx.note)
+        views = PosedViews.load(ctx.out_dir)
+        cameras = [downscaled(v.camera, train.downscale) for v in views.train]
+        depth_views = []
+        for i, camera in enumerate(cameras):
+            ctx.report(0.6 * i / len(cameras), f"rendering depth at {camera.name}")
+            render = render_surfels(
+                model, camera, backend=backend, background=train.background, device=ctx.config.device
+            )
+            depth_views.append(depth_view(render, camera, config))
+        ctx.report(0.6, "TSDF fusion")
+        try:
+            result = extract_mesh(depth_views, config)
+        except ValueError as exc:
+            raise RuntimeError(f"mesh extraction failed: {exc} (the surfels render no opaque surface)") from exc
+        if result.mesh.is_empty():
+            raise RuntimeError("TSDF fusion produced an empty mesh")
+        ctx.report(0.8, "writing mesh.ply, mesh.glb, mesh.obj")
+        write_mesh_files(ctx.out_dir, result.mesh)
+        ctx.report(0.9, "preview")
+        view = preview_camera(views.train_cameras(), config.preview_width)
+        picture = render_mesh_preview(result.mesh, view)
+        atomic_write_with(ctx.out_dir / PREVIEW_FILE, lambda tmp: Image.fromarray(picture).save(tmp))
+        return {**result.summary(), "views": len(cameras), "backend": backend}

@@ -1,0 +1,1 @@
+"""Renders of the held-out test views (`renders/test/`, `depth/test/`)."""

@@ -1,0 +1,49 @@
+"""Stage `render_test`: colour and depth of the trained surfels at every test view.
+
+Writes `renders/test/<stem>.png` (8-bit RGB at the test camera's full resolution) and
+`depth/test/<stem>.npy` (float32 [H, W] camera z-depth in scene units, 0 where nothing is hit).
+The depth is the median depth (where transmittance first drops to 0.5), the surface the mesh is
+fused from; the expected depth blends foreground and background at edges.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from g4splat_shared.atomic import atomic_write_with
+from PIL import Image
+
+from g4splat.mesh.surfel_render import render_surfels, usable_backend
+from g4splat.pipeline.context import JobContext
+from g4splat.poses.views import PosedViews
+
+RENDERS_DIR = "renders/test"
+DEPTH_DIR = "depth/test"
+
+
+class RenderTestStage:
+    name = "render_test"
+
+    def run(self, ctx: JobContext) -> dict[str, Any]:
+        from g4splat.train.checkpoint import load_checkpoint
+        from g4splat.train.stage import CHECKPOINT_FILE
+
+        views = PosedViews.load(ctx.out_dir)
+        if not views.test:
+            return {"views": 0}
+        train = ctx.config.train
+        model, _ = load_checkpoint(ctx.out_dir / CHECKPOINT_FILE)
+        backend = usable_backend(train.backend, ctx.note)
+        coverage = []
+        for i, view in enumerate(views.test):
+            ctx.report(i / len(views.test), f"rendering {view.name}")
+            render = render_surfels(
+                model, view.camera, backend=backend, background=train.background, device=ctx.config.device
+            )
+            rgb = (np.clip(render.rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+            depth = render.depth_median.astype(np.float32)
+            atomic_write_with(ctx.out_dir / RENDERS_DIR / f"{view.stem}.png", lambda tmp: Image.fromarray(rgb).save(tmp))
+            atomic_write_with(ctx.out_dir / DEPTH_DIR / f"{view.stem}.npy", lambda tmp: np.save(tmp, depth))
+            coverage.append(float((depth > 0).mean()))
+        return {"views": len(views.test), "backend": backend, "mean_depth_coverage": float(np.mean(coverage))}

@@ -1,0 +1,53 @@
+"""Fixtures of the integration tests: the service as real processes, a tiny scene as a zip."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+from service_processes import ServiceProcesses
+
+
+@pytest.fixture
+def service_processes(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[ServiceProcesses]:
+    """Processes of one test, none started yet; all stopped (and logs shown on failure) after it."""
+    service = ServiceProcesses(tmp_path / "service")
+    yield service
+    service.stop_all()
+    report = getattr(request.node, "rep_call", None)
+    if report is not None and report.failed:
+        print(service.tails())
+
+
+@pytest.hookimpl(wrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
+    report = yield
+    if report.when == "call":
+        item.rep_call = report
+    return report
+
+
+@pytest.fixture(scope="session")
+def scene_zip(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny procedural posed scene (images/, sparse/0, split.json), zipped as an upload."""
+    root = tmp_path_factory.mktemp("scene")
+    scene = root / "scene"
+    cmd = [str(Path(sys.executable).parent / "g4splat"), "scene", "synth", "--out", str(scene),
+           "--views", "20", "--width", "160", "--height", "120"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    if done.returncode != 0:
+        raise RuntimeError(f"`{' '.join(cmd)}` failed:\n{done.stderr}")
+    archive = root / "scene.zip"
+    with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as zf:
+        for path in sorted(scene.rglob("*")):
+            rel = path.relative_to(scene)
+            if path.is_file() and rel.parts[0] in ("images", "sparse", "split.json"):
+                zf.write(path, rel.as_posix())
+    return archive
+
+
+StartService = Callable[..., ServiceProcesses]
