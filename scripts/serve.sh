@@ -17,6 +17,8 @@ REDIS_PORT=${REDIS_PORT:-6390}
 API_PORT=${API_PORT:-8000}
 VENV_BIN=${VENV_BIN:-.venv/bin}
 STOP_GRACE_S=${STOP_GRACE_S:-20}
+# Like `docker compose up --scale reconstruct-worker=N`.
+RECONSTRUCT_WORKERS=${RECONSTRUCT_WORKERS:-1}
 
 # --- the commands, as in docker-compose.yml -------------------------------------------------
 REDIS_CMD=(redis-server --appendonly yes --appendfsync everysec --maxmemory-policy noeviction)
@@ -80,6 +82,10 @@ start() {
   wait_for_port redis "$REDIS_PORT"
   launch api "${API_CMD[@]}"
   launch reconstruct-worker "${RECONSTRUCT_CMD[@]}"
+  local i
+  for ((i = 2; i <= RECONSTRUCT_WORKERS; i++)); do
+    launch "reconstruct-worker-$i" "${RECONSTRUCT_CMD[@]}"
+  done
   launch inpaint-worker "${INPAINT_CMD[@]}"
   wait_for_port api "$API_PORT"
   echo "serve: API on http://127.0.0.1:$API_PORT (store $G4SPLAT_ARTIFACT_ROOT, redis port $REDIS_PORT)"
@@ -107,7 +113,10 @@ stop_one() {
 }
 
 stop() {
-  local i
+  local i file
+  for file in "$SERVE_DIR"/pids/reconstruct-worker-*.pid; do
+    [ -e "$file" ] && stop_one "$(basename "$file" .pid)"
+  done
   for ((i = ${#NAMES[@]} - 1; i >= 0; i--)); do
     stop_one "${NAMES[$i]}"
   done

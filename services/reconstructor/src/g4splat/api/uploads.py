@@ -329,7 +329,9 @@ def _unpack_zip(zip_path: Path, input_dir: Path, limits: UploadLimits) -> JobInp
     with zf:
         entries = {p: i for p, i in check_zip_entries(zf.infolist(), limits).items() if not _is_junk(p)}
         budget = _Budget(limits.max_total_bytes, "unzipped scene")
-        root = _scene_root(list(entries))
+        # Folder entries count too, so that an empty images/ still marks a scene folder.
+        folders = [PurePosixPath(i.filename, "_") for i in zf.infolist() if i.is_dir()]
+        root = _scene_root(list(entries) + [f for f in folders if not _is_junk(f)])
         if root is None:
             return _unpack_flat_images(zf, entries, input_dir, limits, budget)
         images = 0

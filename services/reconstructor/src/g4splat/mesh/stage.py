@@ -30,14 +30,20 @@ class MeshStage:
         config = ctx.config.mesh
         train = ctx.config.train
         model, _ = load_checkpoint(ctx.out_dir / CHECKPOINT_FILE)
-        backend = usable_backend(train.backend, ctx.note)
+        raster = ctx.config.raster
+        backend = usable_backend(raster.backend.value, ctx.note)
         views = PosedViews.load(ctx.out_dir)
         cameras = [downscaled(v.camera, train.downscale) for v in views.train]
         depth_views = []
         for i, camera in enumerate(cameras):
             ctx.report(0.6 * i / len(cameras), f"rendering depth at {camera.name}")
             render = render_surfels(
-                model, camera, backend=backend, background=train.background, device=ctx.config.device
+                model,
+                camera,
+                backend=backend,
+                raster=raster,
+                background=train.background,
+                device=ctx.config.device,
             )
             depth_views.append(depth_view(render, camera, config))
         ctx.report(0.6, "TSDF fusion")

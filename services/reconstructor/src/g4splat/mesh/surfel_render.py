@@ -10,6 +10,7 @@ import numpy as np
 from g4splat_shared.camera import Camera
 
 if TYPE_CHECKING:
+    from g4splat.render import RasterConfig
     from g4splat.train.surfel_model import SurfelModel
 
 
@@ -34,7 +35,7 @@ def usable_backend(requested: str, note: Callable[[str], None]) -> str:
     """`requested`, or 'torch' (with a note) when the native cpu rasterizer cannot be built."""
     if requested != "cpu":
         return requested
-    from g4splat.render.cpu_backend import has_cpu_backend
+    from g4splat.render import has_cpu_backend
 
     if has_cpu_backend():
         return requested
@@ -42,11 +43,17 @@ def usable_backend(requested: str, note: Callable[[str], None]) -> str:
     return "torch"
 
 
+def torch_device(backend: str, device: str) -> str:
+    """The device surfels must sit on for `backend`: only gsplat runs on the GPU."""
+    return device if backend == "gsplat" else "cpu"
+
+
 def render_surfels(
     model: SurfelModel,
     camera: Camera,
     *,
     backend: str = "cpu",
+    raster: RasterConfig | None = None,
     background: tuple[float, float, float] = (0.0, 0.0, 0.0),
     device: str = "cpu",
 ) -> SurfelRender:
@@ -56,11 +63,13 @@ def render_surfels(
         model: trained surfels (moved to `device` for the call).
         camera: pinhole view; the render has its size.
         backend: `g4splat.render.RasterBackend` value.
+        raster: thresholds of the rasterizer (default `RasterConfig()`).
         background: RGB in [0, 1] behind the surfels.
-        device: torch device.
+        device: torch device (ignored, CPU, unless the backend is gsplat).
     """
     import torch
 
+    device = torch_device(backend, device)
     from g4splat.render import rasterize_surfels
 
     with torch.no_grad():
@@ -78,6 +87,7 @@ def render_surfels(
             background=torch.as_tensor(background, dtype=torch.float32, device=device),
             sh_degree=model.active_sh_degree,
             backend=backend,
+            config=raster,
         )
 
         def array(t: torch.Tensor) -> np.ndarray:

@@ -34,12 +34,18 @@ class RenderTestStage:
             return {"views": 0}
         train = ctx.config.train
         model, _ = load_checkpoint(ctx.out_dir / CHECKPOINT_FILE)
-        backend = usable_backend(train.backend, ctx.note)
+        raster = ctx.config.raster
+        backend = usable_backend(raster.backend.value, ctx.note)
         coverage = []
         for i, view in enumerate(views.test):
             ctx.report(i / len(views.test), f"rendering {view.name}")
             render = render_surfels(
-                model, view.camera, backend=backend, background=train.background, device=ctx.config.device
+                model,
+                view.camera,
+                backend=backend,
+                raster=raster,
+                background=train.background,
+                device=ctx.config.device,
             )
             rgb = (np.clip(render.rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
             depth = render.depth_median.astype(np.float32)

@@ -13,19 +13,25 @@ import numpy as np
 _M1, _M2, _M3, _M4 = (np.uint32(v) for v in (0x8DA6B343, 0xD8163841, 0xCB1AB31F, 0x5BD1E995))
 
 
-def hash2(ix: np.ndarray, iy: np.ndarray, seed: np.ndarray) -> np.ndarray:
+def _as_uint32(a: np.ndarray | int) -> np.ndarray:
+    """Integers (or integral floats) to uint32, wrapping negatives modulo 2^32."""
+    a = np.asarray(a)
+    if a.dtype.kind == "f":
+        a = a.astype(np.int64)
+    return a.astype(np.uint32)
+
+
+def hash2(ix: np.ndarray, iy: np.ndarray, seed: np.ndarray | int) -> np.ndarray:
     """A uniform value in [0, 1) per integer lattice point and seed.
 
     Args:
-        ix, iy: [N] integer lattice coordinates (any integer dtype, negative allowed).
+        ix, iy: [N] integer lattice coordinates (integer or integral float dtype, negative
+            allowed).
         seed: [N] or scalar integer seed.
     Returns:
         [N] float32.
     """
-    x = (np.asarray(ix, dtype=np.int64) & 0xFFFFFFFF).astype(np.uint32)
-    y = (np.asarray(iy, dtype=np.int64) & 0xFFFFFFFF).astype(np.uint32)
-    s = (np.asarray(seed, dtype=np.int64) & 0xFFFFFFFF).astype(np.uint32)
-    h = (x * _M1) ^ (y * _M2) ^ (s * _M3)
+    h = (_as_uint32(ix) * _M1) ^ (_as_uint32(iy) * _M2) ^ (_as_uint32(seed) * _M3)
     h ^= h >> np.uint32(15)
     h *= _M4
     h ^= h >> np.uint32(13)

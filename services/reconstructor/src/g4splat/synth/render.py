@@ -21,6 +21,18 @@ from g4splat.synth.textures import Material, MaterialTable, albedo, linear_to_sr
 _SHADOW_BIAS = 1e-3
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot product of [N, 3] arrays (faster than a reduction over a short axis)."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+
+
+def _interpolate(weights: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """[N, C] barycentric blend of corners [N, 3, C] with weights [N, 3]."""
+    return (
+        weights[:, 0:1] * corners[:, 0] + weights[:, 1:2] * corners[:, 1] + weights[:, 2:3] * corners[:, 2]
+    )
+
+
 @dataclass(frozen=True)
 class RayHits:
     """What rays hit. All [N] unless noted; misses have t = inf and triangle = -1.
@@ -69,7 +81,9 @@ class SceneRaycaster:
         self.mesh = mesh
         self.table = MaterialTable.build(materials)
         self.shading = shading
-        self._face_normals = mesh.face_normals()
+        self._face_normals = mesh.face_normals().astype(np.float32)
+        self._corner_normals = mesh.corner_normals.astype(np.float32)
+        self._corner_uv = mesh.corner_uv.astype(np.float32)
         self._scene = o3d.t.geometry.RaycastingScene()
         self._scene.add_triangles(
             o3d.core.Tensor(mesh.vertices.astype(np.float32)),
@@ -105,37 +119,38 @@ class SceneRaycaster:
     def render(self, camera: Camera) -> RenderedView:
         """RGB, z-depth and world normals of `camera`'s view (pinhole, distortion ignored)."""
         origin, directions = camera.pixel_rays()
-        d = directions.reshape(-1, 3)
+        d = directions.reshape(-1, 3).astype(np.float32)
         hits = self.cast(origin, d)
         h = hits.hit
         n_pix = len(d)
-        rgb = np.zeros((n_pix, 3))
-        depth = np.zeros(n_pix)
-        normals = np.zeros((n_pix, 3))
+        rgb = np.zeros((n_pix, 3), dtype=np.float32)
+        depth = np.zeros(n_pix, dtype=np.float32)
+        normals = np.zeros((n_pix, 3), dtype=np.float32)
         if np.any(h):
             tri = hits.triangle[h]
             dh = d[h]
-            t = hits.t[h]
-            points = origin + t[:, None] * dh
-            b = hits.barycentric[h]
+            t = hits.t[h].astype(np.float32)
+            points = origin.astype(np.float32) + t[:, None] * dh
+            b = hits.barycentric[h].astype(np.float32)
             weights = np.column_stack([1.0 - b[:, 0] - b[:, 1], b[:, 0], b[:, 1]])
             geometric = self._face_normals[tri]
-            facing = np.where(np.einsum("ij,ij->i", geometric, dh) > 0, -1.0, 1.0)
-            geometric = geometric * facing[:, None]
-            smooth = np.einsum("ij,ijk->ik", weights, self.mesh.corner_normals[tri]) * facing[:, None]
-            smooth /= np.maximum(np.linalg.norm(smooth, axis=1, keepdims=True), 1e-12)
-            uv = np.einsum("ij,ijk->ik", weights, self.mesh.corner_uv[tri])
-            ray_length = np.linalg.norm(dh, axis=1)
-            cosine = np.abs(np.einsum("ij,ij->i", geometric, dh)) / ray_length
-            footprint = t * ray_length / camera.fx / np.sqrt(np.maximum(cosine, 0.05))
+            toward = _dot(geometric, dh)
+            facing = np.where(toward > 0, np.float32(-1.0), np.float32(1.0))
+            geometric *= facing[:, None]
+            smooth = _interpolate(weights, self._corner_normals[tri])
+            smooth *= (facing / np.maximum(np.sqrt(_dot(smooth, smooth)), 1e-12))[:, None]
+            uv = _interpolate(weights, self._corner_uv[tri])
+            ray_length = np.sqrt(_dot(dh, dh))
+            cosine = np.abs(toward) / ray_length
+            footprint = t * ray_length / np.float32(camera.fx) / np.sqrt(np.maximum(cosine, 0.05))
             base = albedo(self.table, self.mesh.material[tri], uv, footprint)
             rgb[h] = base * self.irradiance(points, geometric, smooth)
             depth[h] = t
             normals[h] = geometric
         return RenderedView(
             rgb=linear_to_srgb8(rgb).reshape(camera.height, camera.width, 3),
-            depth=depth.astype(np.float32).reshape(camera.height, camera.width),
-            normals=normals.astype(np.float32).reshape(camera.height, camera.width, 3),
+            depth=depth.reshape(camera.height, camera.width),
+            normals=normals.reshape(camera.height, camera.width, 3),
         )
 
     def irradiance(self, points: np.ndarray, geometric: np.ndarray, smooth: np.ndarray) -> np.ndarray:
@@ -146,20 +161,20 @@ class SceneRaycaster:
             interpolated shading normals.
         """
         s = self.shading
-        total = np.repeat((s.ambient * (0.85 + 0.15 * smooth[:, 2]))[:, None], 3, axis=1)
-        lifted = points + _SHADOW_BIAS * geometric
+        sky = (s.ambient * (0.85 + 0.15 * smooth[:, 2])).astype(np.float32)
+        total = np.repeat(sky[:, None], 3, axis=1)
+        lifted = points + np.float32(_SHADOW_BIAS) * geometric
         for light in s.lights:
-            to_light = np.asarray(light.position) - points
-            distance = np.linalg.norm(to_light, axis=1)
-            unit = to_light / np.maximum(distance, 1e-9)[:, None]
-            lambert = np.clip(np.einsum("ij,ij->i", smooth, unit), 0.0, None)
-            lambert *= np.einsum("ij,ij->i", geometric, unit) > 0
+            position = np.asarray(light.position, dtype=np.float32)
+            to_light = position - points
+            distance = np.sqrt(_dot(to_light, to_light))
+            to_light /= np.maximum(distance, 1e-9)[:, None]
+            lambert = np.clip(_dot(smooth, to_light), 0.0, None)
+            lambert *= _dot(geometric, to_light) > 0
             if s.shadows:
-                lit = lambert > 0
-                blocked = np.zeros(len(points), dtype=bool)
-                target = np.broadcast_to(np.asarray(light.position), (int(lit.sum()), 3))
-                blocked[lit] = self.occluded(lifted[lit], target)
-                lambert *= ~blocked
+                lit = np.nonzero(lambert > 0)[0]
+                target = np.broadcast_to(position, (len(lit), 3))
+                lambert[lit[self.occluded(lifted[lit], target)]] = 0.0
             falloff = light.intensity / (1.0 + (distance / s.falloff) ** 2)
-            total += (lambert * falloff)[:, None] * np.asarray(light.color)
+            total += (lambert * falloff)[:, None] * np.asarray(light.color, dtype=np.float32)
         return total

@@ -59,11 +59,20 @@ def srgb_to_linear(rgb: Sequence[float]) -> RGB:
     return (float(lin[0]), float(lin[1]), float(lin[2]))
 
 
-def linear_to_srgb8(rgb: np.ndarray) -> np.ndarray:
-    """[..., 3] linear colour to 8-bit sRGB (clipped)."""
-    c = np.clip(rgb, 0.0, 1.0)
+def _srgb_table(levels: int) -> np.ndarray:
+    c = np.linspace(0.0, 1.0, levels)
     srgb = np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1 / 2.4) - 0.055)
     return np.round(srgb * 255.0).astype(np.uint8)
+
+
+_SRGB_LEVELS = 8192
+_SRGB_TABLE = _srgb_table(_SRGB_LEVELS)
+
+
+def linear_to_srgb8(rgb: np.ndarray) -> np.ndarray:
+    """[..., 3] linear colour to 8-bit sRGB (clipped), through a fine lookup table."""
+    index = (np.clip(rgb, 0.0, 1.0) * (_SRGB_LEVELS - 1) + 0.5).astype(np.int32)
+    return _SRGB_TABLE[index]
 
 
 def _mix(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -186,9 +195,9 @@ def _fabric(s: _Samples) -> np.ndarray:
 def _plaster(s: _Samples) -> np.ndarray:
     k = 1.0 / s.scale
     broad = fbm(s.u * k, s.v * k, s.seed, s.footprint * k, 7)
-    stains = smoothstep(0.55, 0.8, fbm(s.u * 0.7, s.v * 0.7, s.seed + 3, s.footprint * 0.7, 4))
-    col = _mix(s.c0, s.c1, stains)
-    return col * (0.8 + 0.4 * broad)[:, None]
+    stains = smoothstep(0.6, 0.85, fbm(s.u * 0.7, s.v * 0.7, s.seed + 3, s.footprint * 0.7, 4))
+    col = _mix(s.c0, s.c1, 0.5 * stains)
+    return col * (0.86 + 0.28 * broad)[:, None]
 
 
 def _brick(s: _Samples) -> np.ndarray:
@@ -216,14 +225,11 @@ def _metal(s: _Samples) -> np.ndarray:
 def _foliage(s: _Samples) -> np.ndarray:
     k = 1.0 / s.scale
     leaves = fbm(s.u * k, s.v * k, s.seed, s.footprint * k, 4)
-    t = smoothstep(0.35, 0.65, leaves)
-    col = _mix(s.c0, s.c1, t)
-    cells = hash2(np.floor(s.u * k * 2), np.floor(s.v * k * 2), s.seed + 1)
-    spots = np.where(cells > 0.85, 1.0, 0.0) * band_weight(k * 2, s.footprint)
-    col = _mix(col, s.c2, 0.6 * spots)
-    return col * (0.75 + 0.5 * fbm(s.u * k * 3, s.v * k * 3, s.seed + 2, s.footprint * k * 3, 2))[
-        :, None
-    ]
+    col = _mix(s.c0, s.c1, smoothstep(0.3, 0.7, leaves))
+    veins = 1.0 - np.abs(2.0 * fbm(s.u * k * 2, s.v * k * 2, s.seed + 1, s.footprint * k * 2, 3) - 1.0)
+    col = _mix(col, s.c2, 0.5 * smoothstep(0.85, 0.97, veins) * band_weight(k * 8, s.footprint))
+    shade = fbm(s.u * k * 0.5, s.v * k * 0.5, s.seed + 2, s.footprint * k * 0.5, 2)
+    return col * (0.7 + 0.6 * shade)[:, None]
 
 
 def _artwork(s: _Samples) -> np.ndarray:
@@ -250,8 +256,8 @@ def _book(s: _Samples) -> np.ndarray:
         bands = np.maximum(bands, np.clip(np.minimum(h - lo, hi - h) / soft + 0.5, 0.0, 1.0))
     title = (h > 0.3) & (h < 0.7)
     letters = hash2(np.floor(s.u * 180), np.floor(s.v * 120), s.seed) > 0.55
-    text = np.where(title & letters, 1.0, 0.0) * band_weight(180.0, s.footprint)
-    text = np.where(title, 0.35 + text * 0.65, 0.0) * band_weight(3.0 / height, s.footprint)
+    text = (title & letters).astype(np.float32) * band_weight(180.0, s.footprint)
+    text = title * (0.35 + text * 0.65) * band_weight(3.0 / height, s.footprint)
     col = _mix(s.c0, s.c1, bands)
     col = _mix(col, s.c2, text)
     return col * (0.85 + 0.3 * fbm(s.u * 20, s.v * 20, s.seed + 1, s.footprint * 20, 2))[:, None]
@@ -279,7 +285,7 @@ def _ceramic(s: _Samples) -> np.ndarray:
     soft = np.maximum(s.footprint / s.scale, 1e-3)
     band = np.clip((np.minimum(stripe - 0.1, 0.25 - stripe)) / soft + 0.5, 0.0, 1.0)
     col = _mix(s.c0, s.c1, band * band_weight(2.0 / s.scale, s.footprint))
-    specks = hash2(np.floor(s.u * 200), np.floor(s.v * 200), s.seed) > 0.93
+    specks = (hash2(np.floor(s.u * 200), np.floor(s.v * 200), s.seed) > 0.93).astype(np.float32)
     col = col * (1.0 - 0.5 * specks * band_weight(200.0, s.footprint))[:, None]
     return col * (0.9 + 0.2 * fbm(s.u * 8, s.v * 8, s.seed + 1, s.footprint * 8, 3))[:, None]
 
@@ -342,18 +348,20 @@ def albedo(
     uv = uv.astype(np.float32)
     footprint = footprint.astype(np.float32)
     kinds = table.kinds[material]
+    order = np.argsort(kinds, kind="stable")
+    bounds = np.searchsorted(kinds[order], np.arange(len(MaterialKind) + 1))
     for index, kind in enumerate(MaterialKind):
-        mask = kinds == index
-        if not np.any(mask):
+        rows = order[bounds[index] : bounds[index + 1]]
+        if len(rows) == 0:
             continue
-        ids = material[mask]
+        ids = material[rows]
         samples = _Samples(
-            u=uv[mask, 0],
-            v=uv[mask, 1],
-            footprint=footprint[mask],
+            u=uv[rows, 0],
+            v=uv[rows, 1],
+            footprint=footprint[rows],
             colors=table.colors[ids],
             scale=table.scale[ids],
             seed=table.seed[ids],
         )
-        out[mask] = _PATTERNS[kind](samples)
+        out[rows] = _PATTERNS[kind](samples)
     return np.clip(out, 0.0, 1.0)

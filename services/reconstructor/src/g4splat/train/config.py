@@ -122,8 +122,9 @@ class TrainConfig(BaseModel):
     densify_grad_threshold: float = Field(
         2e-4,
         gt=0.0,
-        description="Clone/split surfels whose mean screen-space positional gradient (NDC units, "
-        "as RasterOutput.densification_signal) is at least this.",
+        description="Clone/split surfels whose mean screen-space positional gradient is at least "
+        "this, in the units the 2DGS code uses (pixel gradient x (W, H), "
+        "ScreenGradScale.REFERENCE_2DGS).",
     )
     percent_dense: float = Field(
         0.01,

@@ -14,6 +14,7 @@ import numpy as np
 from g4splat_shared.atomic import atomic_write_json
 from g4splat_shared.scene_io import read_rgb
 
+from g4splat.mesh.surfel_render import torch_device
 from g4splat.pipeline.context import JobContext
 from g4splat.poses.points_file import read_points
 from g4splat.poses.views import PosedViews
@@ -35,6 +36,7 @@ class TrainStage:
         from g4splat.train.views import TrainView, resize_view
 
         config = ctx.config.train
+        raster = ctx.config.raster
         views = PosedViews.load(ctx.out_dir)
         points = read_points(ctx.out_dir)
         torch.manual_seed(ctx.seed)
@@ -44,7 +46,7 @@ class TrainStage:
             cameras=views.train_cameras(),
             sh_degree=config.sh_degree,
             init_opacity=config.init_opacity,
-        ).to(ctx.config.device)
+        ).to(torch_device(raster.backend.value, ctx.config.device))
         train_views = []
         for view in views.train:
             image = torch.from_numpy(read_rgb(view.image_path).astype(np.float32) / 255.0)
@@ -56,7 +58,7 @@ class TrainStage:
             train_views,
             config,
             seed=ctx.seed,
-            raster=ctx.config.raster,
+            raster=raster,
             progress=ctx.report,
             should_stop=ctx.is_canceled,
         )

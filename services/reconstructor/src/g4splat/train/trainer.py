@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from g4splat.render import RasterBackend, RasterConfig, RasterOutput, rasterize_surfels
+from g4splat.render import RasterBackend, RasterConfig, RasterOutput, ScreenGradScale, has_cpu_backend, rasterize_surfels
 from g4splat.train.config import TrainConfig
 from g4splat.train.densify import DensificationStats, DensifyReport, densify_and_prune, reset_opacity
 from g4splat.train.losses import (
@@ -249,8 +249,20 @@ def _render(model: SurfelModel, pv: _PreparedView, background: Tensor, raster: R
         cam.height,
         background=background,
         sh_degree=model.active_sh_degree,
+        backend=raster.backend,
         config=raster,
     )
+
+
+def resolve_raster(raster: RasterConfig) -> tuple[RasterConfig, list[str]]:
+    """`raster`, with the 'cpu' backend swapped for 'torch' when the native build is unavailable.
+
+    Returns the settings to use and the notes to record (empty when nothing changed).
+    """
+    if raster.backend is RasterBackend.CPU and not has_cpu_backend():
+        note = "native cpu rasterizer unavailable (see g4splat.render.cpu_backend); trained with the torch backend"
+        return raster.model_copy(update={"backend": RasterBackend.TORCH}), [note]
+    return raster, []
 
 
 def train_surfels(
@@ -317,7 +329,8 @@ def train_surfels(
 
         with torch.no_grad():
             if it < c.densify_until:
-                stats.accumulate(out.densification_signal(), out.radii)
+                # The units the 2DGS code compares densify_grad_threshold with.
+                stats.accumulate(out.densification_signal(ScreenGradScale.REFERENCE_2DGS), out.radii)
                 if it > c.densify_from and it % c.densification_interval == 0:
                     stats, report = densify_and_prune(
                         model, optimizer, stats, c, extent,
