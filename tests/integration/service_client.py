@@ -36,7 +36,8 @@ def wait_until(api_url: str, job_id: str, predicate, timeout_s: float, poll_s: f
     job = get_job(api_url, job_id)
     while not predicate(job):
         if time.monotonic() > deadline:
-            raise AssertionError(f"job {job_id} still {job['status']} (stage {job['stage']}) after {timeout_s} s: {job}")
+            state = f"{job['status']} (stage {job['stage']})"
+            raise AssertionError(f"job {job_id} still {state} after {timeout_s} s: {job}")
         time.sleep(poll_s)
         job = get_job(api_url, job_id)
     return job
@@ -67,7 +68,8 @@ class EventFollower:
         self._thread.start()
 
     def _follow(self) -> None:
-        with httpx.stream("GET", f"{self.api_url}/v1/jobs/{self.job_id}/events", timeout=httpx.Timeout(10, read=120)) as r:
+        url = f"{self.api_url}/v1/jobs/{self.job_id}/events"
+        with httpx.stream("GET", url, timeout=httpx.Timeout(10, read=120)) as r:
             kind = None
             for line in r.iter_lines():
                 if line.startswith("event: "):
@@ -83,4 +85,5 @@ class EventFollower:
 
     def stage_sequence(self) -> list[tuple[str, str]]:
         """(event type, stage) of the stage events, in the order they came."""
-        return [(kind, data["stage"]) for kind, data in self.events if kind.startswith("stage_") and kind != "stage_progress"]
+        wanted = ("stage_started", "stage_finished")
+        return [(kind, data["stage"]) for kind, data in self.events if kind in wanted]

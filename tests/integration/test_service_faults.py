@@ -31,8 +31,9 @@ def _assert_each_stage_completed_once(follower: EventFollower) -> Counter:
         if kind == "stage_finished" and "resumed" not in data["message"]
     )
     assert runs and set(runs.values()) == {1}, runs
-    resumed = [data["stage"] for kind, data in follower.events if kind == "stage_finished" and "resumed" in data["message"]]
-    return Counter(resumed)
+    return Counter(
+        data["stage"] for kind, data in follower.events if kind == "stage_finished" and "resumed" in data["message"]
+    )
 
 
 def _assert_artifacts_published_once(service, job: dict) -> None:

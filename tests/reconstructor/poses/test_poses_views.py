@@ -44,7 +44,8 @@ def test_spread_views_separates_directions_from_one_spot():
 
 
 def test_evenly_spaced_and_downscaled():
-    assert evenly_spaced(list(range(10)), 3) == [0, 4, 9] or evenly_spaced(list(range(10)), 3) == [0, 5, 9]
+    assert evenly_spaced(list(range(10)), 3) == [0, 4, 9]
+    assert evenly_spaced(list(range(5)), 3) == [0, 2, 4]
     assert evenly_spaced([1, 2], None) == [1, 2] and evenly_spaced([1, 2], 0) == []
     cam = camera_at((0, 0, 1), 0.0, "a")
     half = downscaled(cam, 2.0)

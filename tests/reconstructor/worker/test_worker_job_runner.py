@@ -12,16 +12,18 @@ import pytest
 from g4splat_shared.artifact_store import JobStore
 from g4splat_shared.jobs import JobStatus, Lease, utc_now
 
-from g4splat.worker.job_runner import (
-    Outcome,
-    RunnerConfig,
-    guarded_update,
-    holder_is_dead_here,
-    new_holder,
-    run_job,
+from g4splat.worker.job_runner import Outcome, RunnerConfig, run_job
+from g4splat.worker.lease import guarded_update, holder_is_dead_here, new_holder
+from worker_fake_jobs import (
+    BadInputStage,
+    Counts,
+    CrashStage,
+    RecordedEvents,
+    SlowStage,
+    WriteStage,
+    create_job,
+    fake_pipeline,
 )
-
-from worker_fake_jobs import BadInputStage, Counts, CrashStage, RecordedEvents, SlowStage, WriteStage, create_job, fake_pipeline
 
 FAST = RunnerConfig(lease_ttl_s=1.0, max_attempts=3, heartbeat_s=0.1, cancel_poll_s=0.02, progress_write_s=0.0)
 
@@ -31,12 +33,13 @@ def store(tmp_path):
     return JobStore(tmp_path / "store")
 
 
-def _run(store, job_id, stages, events=None, holder=None):
-    return run_job(store, job_id, config=FAST, pipeline=fake_pipeline(stages), events=events or RecordedEvents(), holder=holder)
+def _run(store, job_id, stages, events=None):
+    return run_job(store, job_id, config=FAST, pipeline=fake_pipeline(stages), events=events or RecordedEvents())
 
 
 def _expire_lease(store, job_id):
-    store.update(job_id, lambda r: r.evolve(lease=r.lease.model_copy(update={"expires_at": utc_now() - timedelta(seconds=1)})))
+    past = utc_now() - timedelta(seconds=1)
+    store.update(job_id, lambda r: r.evolve(lease=r.lease.model_copy(update={"expires_at": past})))
 
 
 def _dead_pid() -> int:
@@ -49,7 +52,8 @@ def test_a_job_runs_to_success_and_publishes_its_artifacts(store):
     job = create_job(store)
     counts = Counts()
     events = RecordedEvents()
-    result = _run(store, job.id, [WriteStage("train", counts), WriteStage("export", counts, ("mesh.ply", "mesh.glb"))], events)
+    stages = [WriteStage("train", counts), WriteStage("export", counts, ("mesh.ply", "mesh.glb"))]
+    result = _run(store, job.id, stages, events)
 
     record = store.require(job.id)
     assert result.outcome is Outcome.SUCCEEDED and result.attempt == 1
@@ -70,7 +74,11 @@ def test_a_job_runs_to_success_and_publishes_its_artifacts(store):
 def test_a_redelivered_job_resumes_at_the_first_unfinished_stage(store):
     job = create_job(store)
     counts = Counts()
-    stages = [WriteStage("train", counts, ("splats.ply",)), CrashStage("mesh", counts), WriteStage("export", counts, ("mesh.ply",))]
+    stages = [
+        WriteStage("train", counts, ("splats.ply",)),
+        CrashStage("mesh", counts),
+        WriteStage("export", counts, ("mesh.ply",)),
+    ]
     with pytest.raises(SystemExit):
         _run(store, job.id, stages)
     assert store.require(job.id).status is JobStatus.RUNNING
@@ -158,7 +166,8 @@ def test_cancel_stops_a_running_job(store):
     slow = SlowStage("train", counts, seconds=10.0)
     events = RecordedEvents()
     outcome = {}
-    thread = threading.Thread(target=lambda: outcome.setdefault("r", _run(store, job.id, [slow, WriteStage("export", counts)], events)))
+    stages = [slow, WriteStage("export", counts)]
+    thread = threading.Thread(target=lambda: outcome.setdefault("r", _run(store, job.id, stages, events)))
     thread.start()
     assert slow.entered.wait(5)
     started = time.monotonic()

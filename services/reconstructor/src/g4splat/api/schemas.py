@@ -62,7 +62,7 @@ class JobPublic(BaseModel):
     seed: int = Field(description="Seed of every random stage.")
     views: int | None = Field(description="Training views requested; null keeps all.")
     inpainter: InpainterBackend | None = Field(description="Inpainting backend; null: the pipeline default.")
-    input: InputPublic = Field(description="The accepted upload.")
+    input: InputPublic = Field(description="What was uploaded, as stored after validation.")
     created_at: datetime = Field(description="UTC creation time.")
     updated_at: datetime = Field(description="UTC time of the latest change.")
     stage: str | None = Field(description="The stage running now (or the last one that ran).")

@@ -7,6 +7,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from g4splat.eval.config import EvalConfig
 from g4splat.mesh.config import MeshConfig
 from g4splat.poses.config import PosesConfig
+from g4splat.render.raster_config import RasterConfig
 from g4splat.train.config import TrainConfig
 
 
@@ -25,6 +26,9 @@ class PipelineConfig(BaseModel):
     )
     mesh: MeshConfig = Field(
         default_factory=MeshConfig, description="TSDF fusion of rendered depth and mesh cleaning."
+    )
+    raster: RasterConfig = Field(
+        default_factory=RasterConfig, description="2DGS rasterizer backend and thresholds (every stage that renders)."
     )
     eval: EvalConfig = Field(
         default_factory=EvalConfig, description="Metrics against ground truth (g4splat eval)."

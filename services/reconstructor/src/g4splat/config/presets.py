@@ -40,10 +40,17 @@ _TRAIN_TEST: dict[str, Any] = {
     "depth_order_schedule": ((5, 1.0), (15, 0.1)),
 }
 
+# Mesh extraction: cpu fuses at about 1.5 cm voxels in a room (depth range / 512); test fuses the
+# expected depth at any opacity, since tens of iterations never make surfels opaque enough for
+# a median depth.
+_MESH_CPU: dict[str, Any] = {"resolution": 512}
+_MESH_TEST: dict[str, Any] = {"resolution": 128, "depth": "expected", "min_alpha": 0.01, "preview_width": 160}
+_POSES_TEST: dict[str, Any] = {"min_points": 20, "triangulation": {"max_num_features": 2048}}
+
 PRESETS: dict[Preset, dict[str, Any]] = {
     Preset.PAPER: {},
-    Preset.CPU: {"train": _TRAIN_CPU},
-    Preset.TEST: {"eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST},
+    Preset.CPU: {"train": _TRAIN_CPU, "mesh": _MESH_CPU},
+    Preset.TEST: {"eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST, "mesh": _MESH_TEST, "poses": _POSES_TEST},
 }
 
 

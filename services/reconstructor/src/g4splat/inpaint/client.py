@@ -230,7 +230,9 @@ class InpaintClient:
             backend=backend,
             seed=seed,
             references=[
-                ReferenceView(image=str(folder / "references" / f"{i:03d}.png"), camera=CameraSpec.from_camera(v.camera))
+                ReferenceView(
+                    image=str(folder / "references" / f"{i:03d}.png"), camera=CameraSpec.from_camera(v.camera)
+                )
                 for i, v in enumerate(references)
             ],
             targets=[

@@ -13,7 +13,7 @@ from PIL import Image
 from g4splat.export.mesh_files import write_mesh_files
 from g4splat.mesh.extract import depth_view, extract_mesh
 from g4splat.mesh.preview import preview_camera, render_mesh_preview
-from g4splat.mesh.surfel_render import render_surfels, usable_backend
+from g4splat.mesh.surfel_render import render_surfels
 from g4splat.pipeline.context import JobContext
 from g4splat.poses.views import PosedViews, downscaled
 
@@ -26,12 +26,15 @@ class MeshStage:
     def run(self, ctx: JobContext) -> dict[str, Any]:
         from g4splat.train.checkpoint import load_checkpoint
         from g4splat.train.stage import CHECKPOINT_FILE
+        from g4splat.train.trainer import resolve_raster
 
         config = ctx.config.mesh
         train = ctx.config.train
         model, _ = load_checkpoint(ctx.out_dir / CHECKPOINT_FILE)
-        raster = ctx.config.raster
-        backend = usable_backend(raster.backend.value, ctx.note)
+        raster, notes = resolve_raster(ctx.config.raster)
+        for text in notes:
+            ctx.note(text)
+        backend = raster.backend.value
         views = PosedViews.load(ctx.out_dir)
         cameras = [downscaled(v.camera, train.downscale) for v in views.train]
         depth_views = []

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -29,18 +28,6 @@ class SurfelRender:
     alpha: np.ndarray
     depth_median: np.ndarray
     depth_expected: np.ndarray
-
-
-def usable_backend(requested: str, note: Callable[[str], None]) -> str:
-    """`requested`, or 'torch' (with a note) when the native cpu rasterizer cannot be built."""
-    if requested != "cpu":
-        return requested
-    from g4splat.render import has_cpu_backend
-
-    if has_cpu_backend():
-        return requested
-    note("native cpu rasterizer unavailable: rendering with the torch backend")
-    return "torch"
 
 
 def torch_device(backend: str, device: str) -> str:

@@ -1,4 +1,5 @@
-"""A `ProgressSink` for the terminal: one tqdm bar per stage, on stderr."""
+"""A `ProgressSink` for the terminal: one tqdm bar per stage on a terminal, one line per
+stage otherwise (logs, CI), always on stderr."""
 
 from __future__ import annotations
 
@@ -11,25 +12,27 @@ _STEPS = 1000
 
 
 class TqdmProgress:
-    """Draws `[i/n] stage |bar| message` per stage; skipped stages print one line."""
+    """`[i/n] stage |bar| message` per stage; finished and skipped stages leave one line."""
 
     def __init__(self, stream: IO[str] | None = None) -> None:
         self._stream = stream or sys.stderr
+        self._bars = bool(getattr(self._stream, "isatty", lambda: False)())
         self._bar: tqdm | None = None
         self._label = ""
 
     def stage_started(self, name: str, index: int, total: int) -> None:
         self._close()
         self._label = f"[{index + 1}/{total}] {name}"
-        self._bar = tqdm(
-            total=_STEPS,
-            desc=self._label,
-            file=self._stream,
-            leave=True,
-            dynamic_ncols=True,
-            mininterval=0.5,
-            bar_format="{desc:<22} {percentage:3.0f}%|{bar:24}| {elapsed} {postfix}",
-        )
+        if self._bars:
+            self._bar = tqdm(
+                total=_STEPS,
+                desc=self._label,
+                file=self._stream,
+                leave=True,
+                dynamic_ncols=True,
+                mininterval=0.5,
+                bar_format="{desc:<22} {percentage:3.0f}%|{bar:24}| {elapsed} {postfix}",
+            )
 
     def stage_progress(self, name: str, fraction: float, message: str = "") -> None:
         if self._bar is None:
@@ -39,16 +42,16 @@ class TqdmProgress:
         self._bar.refresh()
 
     def stage_finished(self, name: str, seconds: float, skipped: bool) -> None:
-        if self._bar is None:
+        if self._bar is not None and not skipped:
+            self._bar.n = _STEPS
+            self._bar.set_postfix_str(f"{seconds:.1f} s", refresh=False)
+            self._close()
             return
-        if skipped:
+        if self._bar is not None:
             self._bar.leave = False
             self._close()
-            print(f"{self._label:<22} done earlier, skipped", file=self._stream)
-            return
-        self._bar.n = _STEPS
-        self._bar.set_postfix_str(f"{seconds:.1f} s", refresh=False)
-        self._close()
+        status = "done earlier, skipped" if skipped else f"done in {seconds:.1f} s"
+        print(f"{self._label:<22} {status}", file=self._stream, flush=True)
 
     def _close(self) -> None:
         if self._bar is not None:

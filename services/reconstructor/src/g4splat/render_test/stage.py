@@ -14,7 +14,7 @@ import numpy as np
 from g4splat_shared.atomic import atomic_write_with
 from PIL import Image
 
-from g4splat.mesh.surfel_render import render_surfels, usable_backend
+from g4splat.mesh.surfel_render import render_surfels
 from g4splat.pipeline.context import JobContext
 from g4splat.poses.views import PosedViews
 
@@ -28,14 +28,17 @@ class RenderTestStage:
     def run(self, ctx: JobContext) -> dict[str, Any]:
         from g4splat.train.checkpoint import load_checkpoint
         from g4splat.train.stage import CHECKPOINT_FILE
+        from g4splat.train.trainer import resolve_raster
 
         views = PosedViews.load(ctx.out_dir)
         if not views.test:
             return {"views": 0}
         train = ctx.config.train
         model, _ = load_checkpoint(ctx.out_dir / CHECKPOINT_FILE)
-        raster = ctx.config.raster
-        backend = usable_backend(raster.backend.value, ctx.note)
+        raster, notes = resolve_raster(ctx.config.raster)
+        for text in notes:
+            ctx.note(text)
+        backend = raster.backend.value
         coverage = []
         for i, view in enumerate(views.test):
             ctx.report(i / len(views.test), f"rendering {view.name}")

@@ -16,7 +16,9 @@ log = logging.getLogger(__name__)
 def register_tasks(app: Celery, settings: Settings) -> None:
     """Register `g4splat.reconstruct` on `app`, bound to `settings`."""
 
-    @app.task(name=RECONSTRUCT_TASK, queue=RECONSTRUCT_QUEUE, acks_late=True, reject_on_worker_lost=True, ignore_result=True)
+    @app.task(
+        name=RECONSTRUCT_TASK, queue=RECONSTRUCT_QUEUE, acks_late=True, reject_on_worker_lost=True, ignore_result=True
+    )
     def reconstruct(job_id: str) -> str:
         """Run (or resume, or skip) job `job_id`; the job record holds the result."""
         result = run_job_for(settings, job_id)
