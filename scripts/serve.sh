@@ -13,6 +13,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 SERVE_DIR=${SERVE_DIR:-out/serve}
+mkdir -p "$SERVE_DIR"
+SERVE_DIR=$(cd "$SERVE_DIR" && pwd)
 REDIS_PORT=${REDIS_PORT:-6390}
 API_PORT=${API_PORT:-8000}
 VENV_BIN=${VENV_BIN:-.venv/bin}
@@ -29,8 +31,9 @@ INPAINT_CMD=(g4splat worker inpaint --pool prefork --concurrency 1)
 
 NAMES=(redis api reconstruct-worker inpaint-worker)
 
-export PATH="$PWD/$VENV_BIN:$PATH"
-export G4SPLAT_ARTIFACT_ROOT=${G4SPLAT_ARTIFACT_ROOT:-$PWD/$SERVE_DIR/store}
+VENV_BIN=$(cd "$VENV_BIN" 2>/dev/null && pwd || echo "$VENV_BIN")
+export PATH="$VENV_BIN:$PATH"
+export G4SPLAT_ARTIFACT_ROOT=${G4SPLAT_ARTIFACT_ROOT:-$SERVE_DIR/store}
 export G4SPLAT_REDIS_URL=${G4SPLAT_REDIS_URL:-redis://127.0.0.1:$REDIS_PORT/0}
 export G4SPLAT_HOST=${G4SPLAT_HOST:-127.0.0.1}
 export G4SPLAT_PORT=$API_PORT
@@ -78,7 +81,7 @@ start() {
   mkdir -p "$SERVE_DIR/logs" "$SERVE_DIR/pids" "$SERVE_DIR/redis" "$G4SPLAT_ARTIFACT_ROOT"
   command -v redis-server >/dev/null || { echo "serve: redis-server not found (apt-get install redis-server)" >&2; exit 1; }
   command -v g4splat >/dev/null || { echo "serve: g4splat not found in $VENV_BIN (run make setup)" >&2; exit 1; }
-  launch redis "${REDIS_CMD[@]}" --port "$REDIS_PORT" --bind 127.0.0.1 --dir "$PWD/$SERVE_DIR/redis"
+  launch redis "${REDIS_CMD[@]}" --port "$REDIS_PORT" --bind 127.0.0.1 --dir "$SERVE_DIR/redis"
   wait_for_port redis "$REDIS_PORT"
   launch api "${API_CMD[@]}"
   launch reconstruct-worker "${RECONSTRUCT_CMD[@]}"

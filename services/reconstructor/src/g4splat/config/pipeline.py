@@ -5,6 +5,7 @@ from __future__ import annotations
 from pydantic import BaseModel, ConfigDict, Field
 
 from g4splat.eval.config import EvalConfig
+from g4splat.ingest.config import IngestConfig
 from g4splat.mesh.config import MeshConfig
 from g4splat.poses.config import PosesConfig
 from g4splat.render.raster_config import RasterConfig
@@ -21,6 +22,10 @@ class PipelineConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     device: str = Field("cpu", description="torch device the stages run on ('cpu' or 'cuda').")
+    ingest: IngestConfig = Field(
+        default_factory=IngestConfig,
+        description="Decoding, orientation, working resolution and video keyframes (ingest stage).",
+    )
     poses: PosesConfig = Field(
         default_factory=PosesConfig, description="Training/test views and initial points (poses stage)."
     )

@@ -47,10 +47,15 @@ _MESH_CPU: dict[str, Any] = {"resolution": 512}
 _MESH_TEST: dict[str, Any] = {"resolution": 128, "depth": "expected", "min_alpha": 0.01, "preview_width": 160}
 _POSES_TEST: dict[str, Any] = {"min_points": 20, "triangulation": {"max_num_features": 2048}}
 
+# Ingest: cpu keeps photos at most 960 px on the longer side (half of 1080p) and 24 video
+# keyframes; test works on 320 px images and 8 keyframes.
+_INGEST_CPU: dict[str, Any] = {"max_image_size": 960, "video": {"target_frames": 24}}
+_INGEST_TEST: dict[str, Any] = {"max_image_size": 320, "video": {"target_frames": 8}}
+
 PRESETS: dict[Preset, dict[str, Any]] = {
     Preset.PAPER: {},
-    Preset.CPU: {"train": _TRAIN_CPU, "mesh": _MESH_CPU},
-    Preset.TEST: {"eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST, "mesh": _MESH_TEST, "poses": _POSES_TEST},
+    Preset.CPU: {"train": _TRAIN_CPU, "mesh": _MESH_CPU, "ingest": _INGEST_CPU},
+    Preset.TEST: {"eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST, "mesh": _MESH_TEST, "poses": _POSES_TEST, "ingest": _INGEST_TEST},
 }
 
 

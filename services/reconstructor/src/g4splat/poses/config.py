@@ -1,12 +1,15 @@
-"""`config.poses`: view selection and the triangulation of initial points from known poses."""
+"""`config.poses`: view selection, structure-from-motion for unposed input, the up direction
+and scale of the scene, and the triangulation of initial points from known poses."""
 
 from __future__ import annotations
+
+from enum import Enum
 
 from pydantic import BaseModel, ConfigDict, Field
 
 
-class TriangulationConfig(BaseModel):
-    """COLMAP SIFT extraction, exhaustive matching and point triangulation with fixed poses.
+class FeatureMatchingConfig(BaseModel):
+    """COLMAP SIFT extraction and matching, shared by triangulation and SfM.
 
     Defaults are COLMAP's (pycolmap 4.2) unless noted.
     """
@@ -25,6 +28,12 @@ class TriangulationConfig(BaseModel):
     )
     max_ratio: float = Field(0.8, gt=0, le=1, description="Lowe ratio test threshold (COLMAP: 0.8).")
     min_num_inliers: int = Field(15, ge=4, description="Inlier matches for a verified pair (COLMAP: 15).")
+    num_threads: int = Field(-1, description="Threads for extraction and matching (-1: all cores).")
+
+
+class TriangulationConfig(FeatureMatchingConfig):
+    """Point triangulation with fixed poses, after exhaustive matching."""
+
     max_reprojection_error: float = Field(
         4.0, gt=0, description="Pixels; observations above it are filtered out (COLMAP mapper: 4)."
     )
@@ -32,7 +41,99 @@ class TriangulationConfig(BaseModel):
         1.5, gt=0, description="Degrees; points seen under smaller angles are dropped (COLMAP mapper: 1.5)."
     )
     min_track_length: int = Field(2, ge=2, description="Keep points observed in at least this many views.")
-    num_threads: int = Field(-1, description="Threads for extraction and matching (-1: all cores).")
+
+
+class SfmCameraModel(str, Enum):
+    """COLMAP camera model estimated for unposed images (distortion is removed afterwards)."""
+
+    SIMPLE_PINHOLE = "SIMPLE_PINHOLE"
+    PINHOLE = "PINHOLE"
+    SIMPLE_RADIAL = "SIMPLE_RADIAL"
+    RADIAL = "RADIAL"
+    OPENCV = "OPENCV"
+
+
+class SfmConfig(FeatureMatchingConfig):
+    """Poses of unposed images: COLMAP incremental mapping (pycolmap), largest model kept."""
+
+    camera_model: SfmCameraModel = Field(
+        SfmCameraModel.SIMPLE_RADIAL, description="Camera model (COLMAP: SIMPLE_RADIAL)."
+    )
+    shared_intrinsics: bool = Field(
+        True,
+        description="Images of one size share one camera (a video, or photos from one device at one "
+        "zoom); COLMAP's default gives each image without EXIF focal length its own.",
+    )
+    exhaustive_max_images: int = Field(
+        40,
+        ge=2,
+        description="Up to this many images every pair is matched; more are matched sequentially in "
+        "natural name order, plus loop-closure pairs from image retrieval.",
+    )
+    sequential_overlap: int = Field(
+        10, ge=1, description="Each image is matched with this many following ones (COLMAP: 10)."
+    )
+    quadratic_overlap: bool = Field(
+        True, description="Also match the images 2^k ahead, k < sequential_overlap (COLMAP: true)."
+    )
+    loop_detection: bool = Field(
+        True, description="In sequential matching, add pairs of similar images far apart in the sequence."
+    )
+    loop_detection_period: int = Field(
+        10, ge=1, description="Every this many images one is a loop-closure query (COLMAP: 10)."
+    )
+    loop_detection_num_images: int = Field(
+        50, ge=1, description="Most similar images matched with each query (COLMAP: 50)."
+    )
+    vocabulary_size: int = Field(
+        256,
+        ge=8,
+        description="Visual words of the retrieval vocabulary, clustered from this scene's own "
+        "descriptors (COLMAP uses a pre-trained vocabulary tree, which is not shipped).",
+    )
+    min_num_matches: int = Field(
+        15, ge=4, description="Verified matches for a pair to be used by the mapper (COLMAP: 15)."
+    )
+    max_reprojection_error: float = Field(
+        4.0, gt=0, description="Pixels; observations above it are filtered out (COLMAP mapper: 4)."
+    )
+    min_triangulation_angle: float = Field(
+        1.5, gt=0, description="Degrees; points seen under smaller angles are dropped (COLMAP mapper: 1.5)."
+    )
+    min_registered_images: int = Field(
+        3, ge=2, description="Fewer registered images than this is an error."
+    )
+
+
+class SceneFrameConfig(BaseModel):
+    """The up direction (dominant horizontal plane of the sparse points) and the scale of a scene
+    whose units are unknown. Engineering choices, not from the papers."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    plane_inlier_ratio: float = Field(
+        0.01,
+        gt=0,
+        description="RANSAC inlier distance of the floor plane as a fraction of the median "
+        "camera-to-point distance (2 cm at 2 m).",
+    )
+    ransac_iterations: int = Field(1000, ge=10, description="Plane hypotheses tried.")
+    max_floor_tilt_degrees: float = Field(
+        35.0,
+        gt=0,
+        lt=90,
+        description="A floor (or ceiling, table) plane's normal lies within this angle of the mean "
+        "camera up direction (handheld cameras pitch by tens of degrees).",
+    )
+    min_floor_fraction: float = Field(
+        0.05, gt=0, le=1, description="A floor plane holds at least this fraction of the points."
+    )
+    typical_depth_m: float = Field(
+        2.0,
+        gt=0,
+        description="Assumed median camera-to-point distance of an indoor capture, in metres: an "
+        "unscaled scene's median depth divided by it gives scene units per metre.",
+    )
 
 
 class PosesConfig(BaseModel):
@@ -53,3 +154,5 @@ class PosesConfig(BaseModel):
         100, ge=3, description="Fewer initial points than this is an error (the scene lacks texture or overlap)."
     )
     triangulation: TriangulationConfig = Field(default_factory=TriangulationConfig)
+    sfm: SfmConfig = Field(default_factory=SfmConfig, description="Poses of unposed input.")
+    frame: SceneFrameConfig = Field(default_factory=SceneFrameConfig, description="Up direction and scale.")

@@ -8,10 +8,9 @@ the same views and settings reads the model back instead of matching again.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import shutil
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from g4splat_shared.atomic import atomic_write_json
 from g4splat_shared.camera import Camera
 from g4splat_shared.scene_io import SparsePoints
 
+from g4splat.poses.colmap_common import extract_sift, matching_options, quiet_colmap
 from g4splat.poses.config import TriangulationConfig
 from g4splat.poses.views import PosedView
 
@@ -101,30 +101,18 @@ def triangulate_known_poses(
         (image_dir / view.name).symlink_to(Path(view.image_path).resolve())
 
     database = work_dir / "database.db"
-    with _quiet_colmap(pycolmap):
+    with quiet_colmap(pycolmap):
         pycolmap.set_random_seed(seed)
-        reader = pycolmap.ImageReaderOptions()
-        reader.camera_model = "PINHOLE"
-        extraction = pycolmap.FeatureExtractionOptions()
-        extraction.max_image_size = config.max_image_size
-        extraction.num_threads = config.num_threads
-        extraction.sift.max_num_features = config.max_num_features
-        extraction.sift.peak_threshold = config.peak_threshold
-        pycolmap.extract_features(
+        extract_sift(
+            pycolmap,
             database,
             image_dir,
-            image_names=names,
+            names,
+            config,
+            camera_model="PINHOLE",
             camera_mode=pycolmap.CameraMode.PER_IMAGE,
-            reader_options=reader,
-            extraction_options=extraction,
-            device=pycolmap.Device.cpu,
         )
-        matching = pycolmap.FeatureMatchingOptions()
-        matching.num_threads = config.num_threads
-        matching.sift.max_ratio = config.max_ratio
-        verification = pycolmap.TwoViewGeometryOptions()
-        verification.min_num_inliers = config.min_num_inliers
-        verification.ransac.random_seed = seed
+        matching, verification = matching_options(pycolmap, config, seed)
         pycolmap.match_exhaustive(
             database, matching_options=matching, verification_options=verification, device=pycolmap.Device.cpu
         )
@@ -207,14 +195,3 @@ def _inputs_record(views: Sequence[PosedView], config: TriangulationConfig, seed
             for v in views
         ],
     }
-
-
-@contextlib.contextmanager
-def _quiet_colmap(pycolmap) -> Iterator[None]:
-    """COLMAP logs every step at INFO to stderr; keep warnings and errors only."""
-    previous = pycolmap.logging.minloglevel
-    pycolmap.logging.minloglevel = int(pycolmap.logging.WARNING)
-    try:
-        yield
-    finally:
-        pycolmap.logging.minloglevel = previous

@@ -91,7 +91,7 @@ def rasterize_surfels(
     channels = torch.cat(parts, dim=-1).to(dtype)
     composited = _composite(backend)(
         projected.means2d, projected.transforms, opacities.to(dtype), channels, projected.rects, projected.depths,
-        width, height, config,
+        width, height, config, near,
     )  # fmt: skip
     return _assemble(composited, background, world_to_camera, K, features is not None, config.depth_eps,
                      projected.radii, projected.means2d, screen_offset, (width, height))  # fmt: skip

@@ -115,11 +115,12 @@ class _CompositeCpu(torch.autograd.Function):
         width: int,
         height: int,
         config: RasterConfig,
+        near: float,
         poison: bool,
     ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         ext = load_extension()
         order, offsets, isect = ext.bin_surfels(rects, depths, width, height, config.tile_size)
-        constants = _constants(config)
+        constants = _constants(config, near)
         image, alpha, depth_sum, median, distortion, state, index = ext.forward(
             means2d, transforms, opacities, channels, rects, order, offsets, isect,
             width, height, config.tile_size, *constants, config.num_threads, poison,
@@ -127,6 +128,7 @@ class _CompositeCpu(torch.autograd.Function):
         ctx.save_for_backward(means2d, transforms, opacities, channels, rects, order, offsets, isect, state, index)
         ctx.image_size = (width, height)
         ctx.config = config
+        ctx.near = near
         ctx.poison = poison
         return image, alpha, depth_sum, median, distortion
 
@@ -137,18 +139,19 @@ class _CompositeCpu(torch.autograd.Function):
         config: RasterConfig = ctx.config
         d_means2d, d_transforms, d_opacities, d_channels = ext.backward(
             *ctx.saved_tensors, g_image, g_alpha, g_depth_sum, g_median, g_distortion,
-            width, height, config.tile_size, *_constants(config), config.num_threads, ctx.poison,
+            width, height, config.tile_size, *_constants(config, ctx.near), config.num_threads, ctx.poison,
         )  # fmt: skip
-        return d_means2d, d_transforms, d_opacities, d_channels, None, None, None, None, None, None
+        return d_means2d, d_transforms, d_opacities, d_channels, None, None, None, None, None, None, None
 
 
-def _constants(config: RasterConfig) -> tuple[float, float, float, float, float]:
+def _constants(config: RasterConfig, near: float) -> tuple[float, float, float, float, float, float]:
     return (
         config.alpha_min,
         config.alpha_max,
         config.transmittance_min,
         config.median_transmittance,
         lowpass_inv_sq(config.lowpass_radius_px),
+        near,
     )
 
 
@@ -162,14 +165,15 @@ def composite_cpu(
     width: int,
     height: int,
     config: RasterConfig,
+    near: float,
     *,
     poison: bool = False,
 ) -> Composited:
     """Composite projected surfels with the native kernel; same contract as `composite_torch`.
 
     Args:
-        means2d, transforms, opacities, channels, rects, depths, width, height, config: as for
-            `g4splat.render.torch_backend.composite_torch` (float32 or float64, CPU).
+        means2d, transforms, opacities, channels, rects, depths, width, height, config, near: as
+            for `g4splat.render.torch_backend.composite_torch` (float32 or float64, CPU).
         poison: fill every output and gradient buffer with NaN before the kernels write it
             (tests use it to prove that every pixel and every slot is written).
     Returns:
@@ -185,6 +189,7 @@ def composite_cpu(
         int(width),
         int(height),
         config,
+        float(near),
         bool(poison),
     )
     image, alpha, depth_sum, median, distortion = outputs

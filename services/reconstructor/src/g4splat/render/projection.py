@@ -105,9 +105,10 @@ def project_surfels(
     """
     R_cw = world_to_camera[:3, :3]
     t_cw = world_to_camera[:3, 3]
+    # Batched [N, 3, 3] @ [3, 3] products fold into one matrix multiply; [3, 3] @ [N, 3, 3]
+    # would not, hence the transposed (row-vector) layout here.
     centres = means @ R_cw.T + t_cw  # [N, 3]
-    axes = R_cw @ quats_to_rotmats(quats)  # [N, 3, 3] local axes in the camera frame
-    tangents = axes[:, :, :2] * scales[:, None, :]  # [N, 3, 2]
+    axes = quats_to_rotmats(quats).transpose(1, 2) @ R_cw.T  # [N, 3, 3], row k: local axis k
     depths = centres[:, 2]
     centre_column = centres @ K.T  # [N, 3] = z * (mu_x, mu_y, 1)
     means2d = centre_column[:, :2] / centre_column[:, 2:3]
@@ -115,9 +116,11 @@ def project_surfels(
         # Shifts the ray transform only, not the low-pass centre, as 2DGS and gsplat do.
         shift = torch.cat([depths[:, None] * screen_offset, torch.zeros_like(depths[:, None])], dim=-1)
         centre_column = centre_column + shift
-    transforms = torch.cat([K @ tangents, centre_column[:, :, None]], dim=-1)  # [N, 3, 3]
+    tangent_columns = axes[:, :2] * scales[:, :, None]  # [N, 2, 3]: s_u t_u, s_v t_v
+    columns = torch.cat([tangent_columns @ K.T, centre_column[:, None, :]], dim=1)  # [N, 3, 3] = M^T
+    transforms = columns.transpose(1, 2).contiguous()
 
-    normals = axes[:, :, 2]
+    normals = axes[:, 2]
     facing = torch.where((normals * centres).sum(-1, keepdim=True) > 0, -1.0, 1.0).to(normals.dtype)
     normals = normals * facing
 
@@ -176,16 +179,20 @@ def _coverage(
     half_x = (box_cx * box_cx - dual(m_u, m_u) / c22_safe).clamp_min(0.0).sqrt()
     half_y = (box_cy * box_cy - dual(m_v, m_v) / c22_safe).clamp_min(0.0).sqrt()
 
+    # Disks that reach the camera plane do not image to an ellipse: box their clipped part.
+    clipped = ~is_ellipse & (depths > near)
+    if bool(clipped.any()):
+        box = _clipped_disk_box(M[clipped], r_sq_safe[clipped].sqrt(), near)
+        box_cx[clipped] = (box[:, 0] + box[:, 2]) / 2
+        box_cy[clipped] = (box[:, 1] + box[:, 3]) / 2
+        half_x[clipped] = (box[:, 2] - box[:, 0]) / 2
+        half_y[clipped] = (box[:, 3] - box[:, 1]) / 2
+
     lowpass = r_sq_safe.sqrt() * lowpass_radius_px
     x_lo = torch.minimum(box_cx - half_x, mu[:, 0] - lowpass)
     x_hi = torch.maximum(box_cx + half_x, mu[:, 0] + lowpass)
     y_lo = torch.minimum(box_cy - half_y, mu[:, 1] - lowpass)
     y_hi = torch.maximum(box_cy + half_y, mu[:, 1] + lowpass)
-    whole = ~is_ellipse
-    x_lo = torch.where(whole, torch.zeros_like(x_lo), x_lo)
-    y_lo = torch.where(whole, torch.zeros_like(y_lo), y_lo)
-    x_hi = torch.where(whole, torch.full_like(x_hi, width - 1), x_hi)
-    y_hi = torch.where(whole, torch.full_like(y_hi, height - 1), y_hi)
 
     x0 = x_lo.clamp(-1.0, width).floor().clamp_min(0)
     y0 = y_lo.clamp(-1.0, height).floor().clamp_min(0)
@@ -202,7 +209,6 @@ def _coverage(
         & (y0 <= y1)
     )
     half = torch.maximum(torch.maximum(half_x, half_y), lowpass)
-    half = torch.where(whole, torch.full_like(half, float(max(width, height))), half)
     radii = torch.where(keep, half.ceil().clamp(1, max(width, height)), torch.zeros_like(half))
 
     culled = torch.tensor([0, 0, -1, -1], dtype=torch.float64, device=M.device)
@@ -211,6 +217,39 @@ def _coverage(
     # Non-finite inputs must not reach the integer cast.
     rects = torch.nan_to_num(rects, nan=-1.0)
     return rects.to(torch.int32), radii.nan_to_num(0.0).to(torch.int32)
+
+
+def _clipped_disk_box(M: Tensor, radius: Tensor, near: float, sides: int = 32) -> Tensor:
+    """Pixel bounding boxes of the parts of surfel disks that lie beyond the near plane.
+
+    For disks that reach the camera plane, whose image is not an ellipse: a polygon that
+    circumscribes the disk u^2 + v^2 <= radius^2 is clipped to camera z >= near (exactly, in
+    homogeneous pixel coordinates, since M is linear in (u, v, 1)) and its vertices projected.
+
+    Args:
+        M: [S, 3, 3] ray transforms (float64).
+        radius: [S] disk radii in surfel units.
+        near: clipping depth.
+    Returns:
+        [S, 4] (x_min, y_min, x_max, y_max) in pixels; +inf/-inf where nothing is beyond near.
+    """
+    theta = torch.arange(sides, dtype=M.dtype, device=M.device) * (2 * torch.pi / sides)
+    outer = radius[:, None] / torch.cos(torch.tensor(torch.pi / sides, dtype=M.dtype))  # [S, 1]
+    q = torch.stack([outer * torch.cos(theta), outer * torch.sin(theta), torch.ones_like(outer).expand(-1, sides)], -1)
+    h = q @ M.transpose(1, 2)  # [S, K, 3] homogeneous pixels (x z, y z, z)
+    h_next = torch.roll(h, -1, dims=1)
+    z, z_next = h[..., 2], h_next[..., 2]
+    inside = z >= near
+    crosses = inside != (z_next >= near)
+    t = ((near - z) / torch.where(crosses, z_next - z, torch.ones_like(z))).clamp(0.0, 1.0)
+    crossing = h + t[..., None] * (h_next - h)
+    points = torch.cat([h, crossing], dim=1)
+    keep = torch.cat([inside, crosses], dim=1)
+    pixels = points[..., :2] / points[..., 2:3].clamp_min(near)
+    inf = torch.full_like(pixels[..., 0], float("inf"))
+    lo = torch.where(keep[..., None], pixels, inf[..., None]).amin(dim=1)
+    hi = torch.where(keep[..., None], pixels, -inf[..., None]).amax(dim=1)
+    return torch.cat([lo, hi], dim=-1)
 
 
 def lowpass_inv_sq(lowpass_radius_px: float) -> float:

@@ -42,7 +42,7 @@ class PairTerms:
         rho_3d, rho_2d: squared distances of the surfel and the low-pass Gaussian.
         raw_alpha: opacity * G before the clamp.
         alpha: the clamped alpha, 0 where the pair is skipped.
-        hit: bool, the pair is evaluated (c_3 != 0 and alpha >= alpha_min).
+        hit: bool, the pair counts (c_3 != 0, alpha >= alpha_min, not nearer than `near`).
         depth: pair depth z.
         transmittance: T before the pair; after: T (1 - alpha).
         alive: bool, the pixel has not stopped before or at this pair.
@@ -91,7 +91,7 @@ def enumerate_pairs(rects: Tensor, depths: Tensor, width: int, height: int, dtyp
 
 
 def evaluate_pairs(
-    pairs: Pairs, means2d: Tensor, transforms: Tensor, opacities: Tensor, config: RasterConfig
+    pairs: Pairs, means2d: Tensor, transforms: Tensor, opacities: Tensor, config: RasterConfig, near: float
 ) -> PairTerms:
     """The per-pair and per-pixel maths of `semantics.md` for every pair."""
     M = transforms[pairs.surfel]  # [P, 3, 3]
@@ -110,9 +110,9 @@ def evaluate_pairs(
     rho = torch.where(use_3d, rho_3d, rho_2d)
     raw_alpha = opacities[pairs.surfel] * torch.exp(-0.5 * rho)
     clamped = raw_alpha.clamp_max(config.alpha_max)
-    hit = valid & (clamped >= config.alpha_min)
-    alpha = torch.where(hit, clamped, torch.zeros_like(clamped))
     depth = torch.where(use_3d, m_w[:, 0] * u + m_w[:, 1] * v + m_w[:, 2], m_w[:, 2])
+    hit = valid & (clamped >= config.alpha_min) & ~(use_3d & (depth < near))
+    alpha = torch.where(hit, clamped, torch.zeros_like(clamped))
 
     # Exclusive products of (1 - alpha) per pixel as sums of logs; float64 because the running
     # sum spans all pairs of the image before the per-pixel start is subtracted.
@@ -139,6 +139,7 @@ def composite_torch(
     width: int,
     height: int,
     config: RasterConfig,
+    near: float,
 ) -> Composited:
     """Composite projected surfels into one image (reference implementation).
 
@@ -151,12 +152,13 @@ def composite_torch(
         depths: [N] centre depths, the compositing order (no gradient).
         width, height: image size.
         config: thresholds (`RasterConfig`).
+        near: pairs whose ray meets the surfel plane nearer than this are skipped.
     Returns:
         Composited, every field differentiable w.r.t. the four float inputs.
     """
     n_pix = width * height
     pairs = enumerate_pairs(rects, depths, width, height, transforms.dtype)
-    terms = evaluate_pairs(pairs, means2d, transforms, opacities, config)
+    terms = evaluate_pairs(pairs, means2d, transforms, opacities, config, near)
     w = terms.weight
     z = terms.depth
     zeros = w.new_zeros(n_pix)

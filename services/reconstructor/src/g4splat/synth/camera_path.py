@@ -2,8 +2,8 @@
 
 The walker goes from one random waypoint of the walkable floor to the next along routes that
 keep to the middle of the free space; the walk is smoothed and sampled at equal path length.
-The camera looks along the (smoothed) walking direction with a slow yaw sweep, wanders in
-pitch and height, and jitters in roll.
+The camera turns slowly towards open views across the room, roughly where it walks, with a
+slow yaw sweep on top; it wanders in pitch and height and jitters in roll.
 """
 
 from __future__ import annotations
@@ -22,7 +22,10 @@ from g4splat.synth.render import SceneRaycaster
 
 _STEP_M = 0.02
 _SMOOTHING_M = 0.3
-_HEADING_SMOOTHING_VIEWS = 4.0
+_YAW_BINS = 72
+_OPEN_DEPTH_M = 4.0
+_HEADING_WEIGHT = 0.25
+_WHIM_WEIGHT = 0.1
 _CENTRELINE_PULL_M = 0.3
 _MIN_LEG_M = 1.0
 _MAX_LEGS = 200
@@ -159,10 +162,85 @@ def _resample(points: np.ndarray, count: int, spacing: float) -> np.ndarray | No
     return np.column_stack([np.interp(targets, arc, points[:, 0]), np.interp(targets, arc, points[:, 1])])
 
 
+def look_scores(
+    positions: np.ndarray,
+    pitch: np.ndarray,
+    raycaster: SceneRaycaster,
+    fov_x: float,
+    furnishing: np.ndarray,
+    bins: int = _YAW_BINS,
+) -> np.ndarray:
+    """How much a view from each position towards each yaw shows, in [0, 1].
+
+    Args:
+        positions: [V, 3] camera centres; pitch: [V] radians; fov_x: horizontal field of view
+        (radians); furnishing: [T] bool, True for triangles that are not bare room shell;
+        bins: yaw directions, evenly around the circle from yaw 0 (+x).
+    Returns:
+        [V, bins] over a 9 x 3 fan of rays filling the view: half the mean distance seen
+        (capped at `_OPEN_DEPTH_M`, divided by it: small facing a wall) plus half the share
+        of rays that land on furniture (small facing an empty corner).
+    """
+    yaw = np.arange(bins) * 2 * np.pi / bins
+    du = np.linspace(-0.4, 0.4, 9) * fov_x
+    dv = np.linspace(-0.25, 0.25, 3) * fov_x
+    ray_yaw = yaw[None, :, None, None] + du[None, None, :, None]
+    ray_pitch = pitch[:, None, None, None] + dv[None, None, None, :]
+    ray_yaw, ray_pitch = np.broadcast_arrays(ray_yaw, ray_pitch)
+    directions = np.stack(
+        [np.cos(ray_pitch) * np.cos(ray_yaw), np.cos(ray_pitch) * np.sin(ray_yaw), np.sin(ray_pitch)],
+        axis=-1,
+    )
+    origins = np.broadcast_to(positions[:, None, None, None, :], directions.shape)
+    hits = raycaster.cast(origins.reshape(-1, 3), directions.reshape(-1, 3))
+    seen = np.minimum(np.where(hits.hit, hits.t, _OPEN_DEPTH_M), _OPEN_DEPTH_M) / _OPEN_DEPTH_M
+    on_furniture = hits.hit & furnishing[np.maximum(hits.triangle, 0)]
+    shape = (len(positions), bins, -1)
+    return 0.5 * seen.reshape(shape).mean(axis=2) + 0.5 * on_furniture.reshape(shape).mean(axis=2)
+
+
+def smooth_yaw_track(score: np.ndarray, max_step_bins: int, step_penalty: float) -> np.ndarray:
+    """The yaw-bin sequence with the highest total score whose steps stay small (Viterbi).
+
+    Args:
+        score: [V, B] reward of looking towards bin b from view v (bins wrap around).
+        max_step_bins: largest change of bin between consecutive views.
+        step_penalty: cost per bin of change.
+    Returns:
+        [V] bin indices.
+    """
+    views, bins = score.shape
+    total = score[0].copy()
+    back = np.zeros((views, bins), dtype=np.int64)
+    steps = np.arange(-max_step_bins, max_step_bins + 1)
+    for v in range(1, views):
+        candidates = np.stack([np.roll(total, s) - step_penalty * abs(s) for s in steps])
+        best = np.argmax(candidates, axis=0)
+        back[v] = (np.arange(bins) - steps[best]) % bins
+        total = candidates[best, np.arange(bins)] + score[v]
+    track = np.zeros(views, dtype=np.int64)
+    track[-1] = int(np.argmax(total))
+    for v in range(views - 1, 0, -1):
+        track[v - 1] = back[v, track[v]]
+    return track
+
+
 def plan_path(
-    walkable: WalkableMap, views: int, rng: np.random.Generator, config: SynthConfig
+    walkable: WalkableMap,
+    views: int,
+    rng: np.random.Generator,
+    config: SynthConfig,
+    raycaster: SceneRaycaster,
+    fov_x: float,
+    furnishing: np.ndarray,
 ) -> PathPlan | None:
-    """One try at a path of `views` cameras; None when the walk got stuck or left the floor."""
+    """One try at a path of `views` cameras; None when the walk got stuck or left the floor.
+
+    Where the camera looks trades three wishes: see far into the room and its furniture
+    (`look_scores`; `furnishing` [T] marks the triangles that are not bare walls, floor or
+    ceiling), look roughly where one walks, and turn slowly (at most 10 degrees per view
+    before the sweep).
+    """
     length = (views - 1) * config.view_spacing_m
     raw = waypoint_walk(walkable, length + 4 * _SMOOTHING_M, rng)
     if raw is None:
@@ -177,19 +255,25 @@ def plan_path(
     xy = _resample(smooth, views, config.view_spacing_m)
     if xy is None or not np.all(walkable.walkable(xy)):
         return None
-    tangent = np.gradient(xy, axis=0)
-    heading = np.unwrap(np.arctan2(tangent[:, 1], tangent[:, 0]))
-    heading = gaussian_filter1d(heading, _HEADING_SMOOTHING_VIEWS, mode="nearest")
-    sweep = np.radians(config.yaw_sweep_degrees) * np.sin(
-        2 * np.pi * np.arange(views) / config.yaw_sweep_period_views + rng.uniform(0, 2 * np.pi)
-    )
-    yaw = heading + sweep
     low, high = np.radians(config.pitch_degrees)
     pitch = (low + high) / 2 + (high - low) / 2 * wander(rng, views, 40.0)
     roll = np.radians(config.roll_jitter_degrees) * wander(rng, views, 15.0)
     h_low, h_high = config.camera_height_m
     height = (h_low + h_high) / 2 + (h_high - h_low) / 2 * wander(rng, views, 60.0)
-    return PathPlan(np.column_stack([xy, height]), yaw, pitch, roll)
+    positions = np.column_stack([xy, height])
+
+    tangent = np.gradient(xy, axis=0)
+    heading = np.arctan2(tangent[:, 1], tangent[:, 0])
+    bin_yaw = np.arange(_YAW_BINS) * 2 * np.pi / _YAW_BINS
+    score = look_scores(positions, pitch, raycaster, fov_x, furnishing)
+    score += _HEADING_WEIGHT * np.cos(bin_yaw[None, :] - heading[:, None])
+    score += _WHIM_WEIGHT * rng.random((1, _YAW_BINS))
+    track = smooth_yaw_track(score, max_step_bins=2, step_penalty=0.01)
+    yaw = gaussian_filter1d(np.unwrap(bin_yaw[track]), 2.0, mode="nearest")
+    yaw += np.radians(config.yaw_sweep_degrees) * np.sin(
+        2 * np.pi * np.arange(views) / config.yaw_sweep_period_views + rng.uniform(0, 2 * np.pi)
+    )
+    return PathPlan(positions, yaw, pitch, roll)
 
 
 def has_clearance(cameras: list[Camera], raycaster: SceneRaycaster, min_clearance: float) -> bool:

@@ -70,9 +70,15 @@ class SynthConfig(BaseModel):
         (8, 15), description="Fewest and most furniture pieces in the room."
     )
     min_walkable_area_m2: float = Field(
-        5.0,
+        7.0,
         gt=0.0,
         description="Floor area the camera can walk on that furnishing must leave (m^2).",
+    )
+    min_open_radius_m: float = Field(
+        0.6,
+        gt=0.0,
+        description="Furnishing must leave a walkable disc of this radius (metres), so the "
+        "camera can turn around in the open.",
     )
     wall_art_count: tuple[int, int] = Field(
         (1, 3), description="Fewest and most framed pictures hung on the walls."
@@ -96,7 +102,9 @@ class SynthConfig(BaseModel):
         0.1, gt=0.0, description="Path length walked between consecutive views (metres)."
     )
     yaw_sweep_degrees: float = Field(
-        35.0, ge=0.0, description="Amplitude of the slow look-around sweep about the heading."
+        12.0,
+        ge=0.0,
+        description="Amplitude of a slow look-around sweep added to the planned viewing yaw.",
     )
     yaw_sweep_period_views: float = Field(
         32.0, gt=0.0, description="Views per full look-around sweep."

@@ -294,13 +294,13 @@ def chair(palette: Palette, rng: np.random.Generator, wood: int | None = None) -
     return _piece("chair", parts, Placement.FREE)
 
 
-def dining_table(palette: Palette, rng: np.random.Generator, wood: int | None = None) -> Piece:
+def table(palette: Palette, rng: np.random.Generator, wood: int | None = None) -> Piece:
     wood = palette.wood() if wood is None else wood
     w, d, h = rng.uniform(1.1, 1.5), rng.uniform(0.75, 0.9), rng.uniform(0.73, 0.77)
     parts = _legs(w / 2 - 0.06, 0.06, d - 0.06, h - 0.04, 0.06, wood, round_=bool(rng.random() < 0.4))
     parts.append(box_between([-w / 2, 0, h - 0.04], [w / 2, d, h], wood, _offset(rng)))
     parts.append(cylinder(0.08, 0.2, [rng.uniform(-0.2, 0.2), d / 2, h], palette.ceramic(), 16, top_radius=0.05))
-    return _piece("dining_table", parts, Placement.FREE)
+    return _piece("table", parts, Placement.FREE)
 
 
 def desk(palette: Palette, rng: np.random.Generator) -> Piece:

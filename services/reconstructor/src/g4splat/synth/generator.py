@@ -68,9 +68,11 @@ def generate_scene(kind: RoomKind | str, seed: int, config: SynthConfig | None =
     raycaster = SceneRaycaster(layout.mesh, layout.materials, shading)
     rng = np.random.default_rng(camera_seed)
     K = scene_intrinsics(rng, config)
+    fov_x = 2.0 * np.arctan(config.width / (2.0 * K[0, 0]))
     walkable = walkable_map(room.floor, layout.obstacles, config.wall_margin_m, config.furniture_margin_m)
+    furnishing = np.arange(layout.mesh.triangle_count) >= room.mesh.triangle_count
     for _ in range(config.path_attempts):
-        plan = plan_path(walkable, config.views, rng, config)
+        plan = plan_path(walkable, config.views, rng, config, raycaster, fov_x, furnishing)
         if plan is None:
             continue
         cameras = tuple(

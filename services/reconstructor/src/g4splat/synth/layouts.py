@@ -119,7 +119,7 @@ def _desk_group(palette: Palette, rng: np.random.Generator) -> Group:
 
 def _table_group(palette: Palette, rng: np.random.Generator) -> Group:
     wood = palette.wood()
-    table = fn.dining_table(palette, rng, wood)
+    table = fn.table(palette, rng, wood)
     members = [Member(table)]
     per_side = 2 if table.width > 1.25 and rng.random() < 0.6 else 1
     for k in range(per_side):
@@ -134,8 +134,11 @@ def _table_group(palette: Palette, rng: np.random.Generator) -> Group:
 
 @dataclass(frozen=True)
 class _Recipes:
+    """What a kind of room gets: every anchor, then extras (each at most its limit) until
+    the room has its drawn number of pieces."""
+
     anchors: tuple[Recipe, ...]
-    extras: tuple[Recipe, ...]
+    extras: tuple[tuple[Recipe, int], ...]
 
 
 _KINDS: dict[RoomKind, _Recipes] = {
@@ -149,14 +152,14 @@ _KINDS: dict[RoomKind, _Recipes] = {
             _single(fn.armchair),
         ),
         extras=(
-            _single(fn.armchair),
-            _single(fn.side_table),
-            _single(fn.plant),
-            _single(fn.bookshelf),
-            _single(fn.dresser),
-            _table_group,
-            _single(fn.ottoman),
-            _single(fn.floor_lamp),
+            (_single(fn.armchair), 2),
+            (_single(fn.side_table), 2),
+            (_single(fn.plant), 2),
+            (_single(fn.bookshelf), 2),
+            (_single(fn.dresser), 1),
+            (_table_group, 1),
+            (_single(fn.ottoman), 1),
+            (_single(fn.floor_lamp), 2),
         ),
     ),
     RoomKind.OFFICE: _Recipes(
@@ -169,13 +172,13 @@ _KINDS: dict[RoomKind, _Recipes] = {
             _table_group,
         ),
         extras=(
-            _desk_group,
-            _single(fn.filing_cabinet),
-            _single(fn.bookshelf),
-            _single(fn.plant),
-            _single(fn.floor_lamp),
-            _single(fn.side_table),
-            _single(fn.armchair),
+            (_desk_group, 1),
+            (_single(fn.filing_cabinet), 2),
+            (_single(fn.bookshelf), 2),
+            (_single(fn.plant), 2),
+            (_single(fn.floor_lamp), 2),
+            (_single(fn.side_table), 2),
+            (_single(fn.armchair), 2),
         ),
     ),
     RoomKind.BEDROOM: _Recipes(
@@ -187,13 +190,13 @@ _KINDS: dict[RoomKind, _Recipes] = {
             _single(fn.plant),
         ),
         extras=(
-            _single(fn.rug),
-            _single(fn.armchair),
-            _single(fn.bookshelf),
-            _single(fn.floor_lamp),
-            _single(fn.ottoman),
-            _single(fn.plant),
-            _single(fn.side_table),
+            (_single(fn.rug), 1),
+            (_single(fn.armchair), 2),
+            (_single(fn.bookshelf), 2),
+            (_single(fn.floor_lamp), 2),
+            (_single(fn.ottoman), 1),
+            (_single(fn.plant), 2),
+            (_single(fn.side_table), 2),
         ),
     ),
 }
@@ -237,7 +240,10 @@ class _Planner:
         walkable = walkable_map(
             self.room.floor, obstacles, self.config.wall_margin_m, self.config.furniture_margin_m, cell=0.1
         )
-        return walkable.area >= self.config.min_walkable_area_m2
+        return (
+            walkable.area >= self.config.min_walkable_area_m2
+            and walkable.clearance.max() >= self.config.min_open_radius_m
+        )
 
     def _wall_pose(self, group: Group) -> tuple[np.ndarray, np.ndarray] | None:
         extent = _group_extent(group)
@@ -326,12 +332,19 @@ def build_layout(kind: RoomKind, rng: np.random.Generator, config: SynthConfig) 
         for recipe in recipes.anchors:
             if count < high:
                 count += planner.place(recipe(palette, rng))
+        placed = np.zeros(len(recipes.extras))
+        limits = np.array([limit for _, limit in recipes.extras])
         for _ in range(30):
-            if count >= target:
+            if count >= target or np.all(placed >= limits):
                 break
-            group = recipes.extras[int(rng.integers(len(recipes.extras)))](palette, rng)
+            # Prefer extras the room has fewer of, so it gets variety rather than three lamps.
+            weight = (placed < limits) / (1.0 + placed)
+            choice = int(rng.choice(len(recipes.extras), p=weight / weight.sum()))
+            group = recipes.extras[choice][0](palette, rng)
             if count + len(group.members) <= high:
-                count += planner.place(group)
+                added = planner.place(group)
+                count += added
+                placed[choice] += added > 0
         if count < low:
             continue
         art = _wall_art(room, planner.placed, palette, rng, config)

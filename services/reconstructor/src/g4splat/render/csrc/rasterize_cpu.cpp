@@ -29,6 +29,7 @@ struct Constants {
     double transmittance_min;
     double median_transmittance;
     double lowpass_inv_sq;
+    double near;
 };
 
 // One surfel as the compositor reads it, packed in depth order for locality.
@@ -52,7 +53,7 @@ struct PairEval {
 // The per-pair maths of semantics.md. Forward and backward call this same function so that the
 // backward sees bit-identical alphas. Returns false for skipped pairs.
 template <typename T>
-inline bool eval_pair(const Surfel<T>& s, T x, T y, T alpha_min, T alpha_max, T inv_sq, PairEval<T>& p) {
+inline bool eval_pair(const Surfel<T>& s, T x, T y, T alpha_min, T alpha_max, T inv_sq, T near, PairEval<T>& p) {
     const T* m = s.m;
     p.hu[0] = x * m[6] - m[0];
     p.hu[1] = x * m[7] - m[1];
@@ -83,7 +84,8 @@ inline bool eval_pair(const Surfel<T>& s, T x, T y, T alpha_min, T alpha_max, T 
         return false;
     }
     p.z = p.use3d ? (m[6] * p.u + m[7] * p.v + m[8]) : m[8];
-    return true;
+    // The ray meets the surfel plane nearer than the near plane (or behind the camera).
+    return !(p.use3d && p.z < near);
 }
 
 struct TileGrid {
@@ -254,6 +256,7 @@ void forward_impl(
     const T t_min = static_cast<T>(k.transmittance_min);
     const T t_median = static_cast<T>(k.median_transmittance);
     const T inv_sq = static_cast<T>(k.lowpass_inv_sq);
+    const T near = static_cast<T>(k.near);
     const int64_t ts = grid.tile;
     const int64_t n_tiles = grid.count();
 
@@ -300,7 +303,7 @@ void forward_impl(
                         if (done[li]) {
                             continue;
                         }
-                        if (!eval_pair(s, static_cast<T>(x), static_cast<T>(y), alpha_min, alpha_max, inv_sq, p)) {
+                        if (!eval_pair(s, static_cast<T>(x), static_cast<T>(y), alpha_min, alpha_max, inv_sq, near, p)) {
                             continue;
                         }
                         const T t_before = trans[li];
@@ -379,12 +382,13 @@ std::vector<torch::Tensor> forward(
     double transmittance_min,
     double median_transmittance,
     double lowpass_inv_sq,
+    double near,
     int64_t num_threads,
     bool poison) {
     check_inputs(means2d, transforms, opacities, channels, rects);
     const TileGrid grid(width, height, tile_size);
     TORCH_CHECK(offsets.size(0) == grid.count() + 1, "offsets do not match the tile grid");
-    const Constants k{alpha_min, alpha_max, transmittance_min, median_transmittance, lowpass_inv_sq};
+    const Constants k{alpha_min, alpha_max, transmittance_min, median_transmittance, lowpass_inv_sq, near};
     const int64_t C = channels.size(1);
     const auto opts = like(means2d);
     auto image = allocate({height, width, C}, opts, poison);
@@ -435,6 +439,7 @@ void backward_impl(
     const T alpha_min = static_cast<T>(k.alpha_min);
     const T alpha_max = static_cast<T>(k.alpha_max);
     const T inv_sq = static_cast<T>(k.lowpass_inv_sq);
+    const T near = static_cast<T>(k.near);
     const int64_t ts = grid.tile;
     const int64_t n_tiles = grid.count();
     const int64_t slot_size = kSlotFixed + C;
@@ -510,7 +515,7 @@ void backward_impl(
                             continue;
                         }
                         const T fx = static_cast<T>(x), fy = static_cast<T>(y);
-                        if (!eval_pair(s, fx, fy, alpha_min, alpha_max, inv_sq, p)) {
+                        if (!eval_pair(s, fx, fy, alpha_min, alpha_max, inv_sq, near, p)) {
                             continue;
                         }
                         const T one_minus = T(1) - p.alpha;
@@ -605,11 +610,12 @@ std::vector<torch::Tensor> backward(
     double transmittance_min,
     double median_transmittance,
     double lowpass_inv_sq,
+    double near,
     int64_t num_threads,
     bool poison) {
     check_inputs(means2d, transforms, opacities, channels, rects);
     const TileGrid grid(width, height, tile_size);
-    const Constants k{alpha_min, alpha_max, transmittance_min, median_transmittance, lowpass_inv_sq};
+    const Constants k{alpha_min, alpha_max, transmittance_min, median_transmittance, lowpass_inv_sq, near};
     const int64_t n = means2d.size(0);
     const int64_t C = channels.size(1);
     const int64_t n_isect = isect.size(0);

@@ -1,0 +1,113 @@
+"""What the user gave: a scene folder, a folder of photos, a zip of either, or a video."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+
+from g4splat_shared.scene_io import IMAGE_SUFFIXES
+
+from g4splat.errors import UserError
+from g4splat.ingest.archive import is_junk_name, unpack_zip
+
+VIDEO_SUFFIXES = (".mp4", ".mov", ".webm", ".mkv", ".avi", ".m4v")
+"""File suffixes (lower case) decoded as video."""
+CONVERTED_IMAGE_SUFFIXES = (".webp", ".bmp", ".tif", ".tiff")
+"""Photos in a plain folder that are decoded and stored as PNG (the scene contract takes jpg/png)."""
+PHOTO_SUFFIXES = IMAGE_SUFFIXES + CONVERTED_IMAGE_SUFFIXES
+_DIGIT_RUNS = re.compile(r"(\d+)")
+
+
+class InputKind(str, Enum):
+    """How the input was read (the zip case records what the zip held)."""
+
+    SCENE = "scene"
+    IMAGE_FOLDER = "image_folder"
+    VIDEO = "video"
+
+
+@dataclass(frozen=True)
+class ResolvedInput:
+    """The input after unpacking.
+
+    Attributes:
+        kind: scene folder (has images/), plain folder of photos, or video.
+        path: the scene root, the photo folder or the video file.
+        from_zip: whether it came out of a zip.
+        photos: for IMAGE_FOLDER, the photo files in natural order; empty otherwise.
+        ignored: files next to the photos that are neither photos nor part of a scene.
+    """
+
+    kind: InputKind
+    path: Path
+    from_zip: bool = False
+    photos: tuple[Path, ...] = ()
+    ignored: tuple[str, ...] = ()
+
+
+def natural_key(name: str) -> tuple:
+    """Sort key that orders digit runs by value: frame2 < frame10; ties broken by the name.
+
+    Timestamps such as TUM's `1341847980.722988.png` (fixed number of decimals) keep their order.
+    """
+    parts = _DIGIT_RUNS.split(name.lower())
+    return tuple(int(p) if i % 2 else p for i, p in enumerate(parts)), name
+
+
+def natural_sorted(names: list[str]) -> list[str]:
+    return sorted(names, key=natural_key)
+
+
+def resolve_input(path: Path, unpack_dir: Path, max_unpacked_bytes: int) -> ResolvedInput:
+    """Decide what `path` is; a zip is unpacked into `unpack_dir` first.
+
+    Raises:
+        UserError: missing path, unsupported file type, an empty or unreadable zip, or a folder
+            with neither images nor exactly one video.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise UserError(f"input not found: {path}", code="input_missing")
+    if path.is_file():
+        suffix = path.suffix.lower()
+        if suffix == ".zip":
+            root = unpack_zip(path, unpack_dir, max_unpacked_bytes)
+            resolved = _resolve_folder(root, label=f"zip {path.name}")
+            return ResolvedInput(resolved.kind, resolved.path, True, resolved.photos, resolved.ignored)
+        if suffix in VIDEO_SUFFIXES:
+            return ResolvedInput(InputKind.VIDEO, path)
+        if suffix in PHOTO_SUFFIXES:
+            raise UserError(
+                f"{path} is a single photo; give a folder (or zip) of several overlapping photos",
+                code="too_few_images",
+            )
+        raise UserError(
+            f"unsupported input file {path.name!r}: give a scene folder, a folder of photos "
+            f"({', '.join(PHOTO_SUFFIXES)}), a .zip of either, or a video ({', '.join(VIDEO_SUFFIXES)})",
+            code="input_unsupported",
+        )
+    return _resolve_folder(path, label=str(path))
+
+
+def _resolve_folder(folder: Path, label: str) -> ResolvedInput:
+    if (folder / "images").is_dir():
+        return ResolvedInput(InputKind.SCENE, folder)
+    entries = sorted((p for p in folder.iterdir() if not is_junk_name(p.name)), key=lambda p: natural_key(p.name))
+    photos = tuple(p for p in entries if p.is_file() and p.suffix.lower() in PHOTO_SUFFIXES)
+    videos = [p for p in entries if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES]
+    folders = [p for p in entries if p.is_dir()]
+    others = tuple(p.name for p in entries if p.is_file() and p not in photos and p not in videos)
+    if photos:
+        return ResolvedInput(InputKind.IMAGE_FOLDER, folder, photos=photos, ignored=others + tuple(v.name for v in videos))
+    if len(videos) == 1:
+        return ResolvedInput(InputKind.VIDEO, videos[0], ignored=others)
+    if len(folders) == 1 and not videos:
+        return _resolve_folder(folders[0], label)
+    found = f"{len(videos)} videos" if videos else f"{len(folders)} folders and {len(others)} other files"
+    raise UserError(
+        f"{label} holds no photos ({', '.join(PHOTO_SUFFIXES)}) and no images/ folder ({found}); give "
+        "a scene folder, a folder of photos or a single video",
+        code="no_images",
+    )

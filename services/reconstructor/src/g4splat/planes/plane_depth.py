@@ -1,0 +1,215 @@
+"""Plane-aware depth of a view: ray/plane depth in plane masks, chart or aligned depth elsewhere.
+
+G4Splat Sec. 3.1: inside each plane mask the depth is where the pixel's ray meets the fitted
+global plane, which extends multi-view accuracy over the whole surface, including the parts
+only one view sees. Visible non-plane pixels keep the chart depth; non-plane pixels no other
+view sees take the initial depth aligned (scale and shift) to the plane depth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from g4splat.planes.ransac_fit import Plane
+
+
+class DepthSource(IntEnum):
+    """Where each pixel of a plane-aware depth map came from (stored as uint8)."""
+
+    INVALID = 0
+    PLANE = 1
+    CHART = 2
+    INITIAL = 3
+
+
+def camera_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
+    """[H, W, 3] camera-frame rays K^-1 (u, v, 1) through pixel centres (z component 1).
+
+    General intrinsics: skew and an off-centre principal point are honoured.
+    """
+    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+    pix = np.stack([u, v, np.ones_like(u)], axis=-1)
+    return pix @ np.linalg.inv(np.asarray(K, dtype=np.float64)).T
+
+
+def plane_in_camera(plane: Plane, world_to_camera: np.ndarray) -> tuple[np.ndarray, float]:
+    """(n_c [3], d_c): the plane n . x = d in camera coordinates, n_c . x_c = d_c."""
+    R, t = world_to_camera[:3, :3], world_to_camera[:3, 3]
+    n_c = R @ plane.normal
+    return n_c, float(plane.offset + n_c @ t)
+
+
+def ray_plane_depth(
+    plane: Plane,
+    K: np.ndarray,
+    world_to_camera: np.ndarray,
+    width: int,
+    height: int,
+    *,
+    min_ray_cosine: float,
+) -> np.ndarray:
+    """Z-depth at which every pixel's ray meets `plane`.
+
+    With ray r = K^-1 (u, v, 1) and the plane n_c . x = d_c in camera coordinates, the
+    intersection is x = z r with z = d_c / (n_c . r).
+
+    Args:
+        plane: world plane.
+        K: [3, 3] intrinsics; world_to_camera: [4, 4]; width, height: image size.
+        min_ray_cosine: rays meeting the plane at |cos(ray, normal)| below this are grazing.
+    Returns:
+        [H, W] float32 z-depth; NaN where the intersection is behind the camera (z <= 0) or
+        the ray is grazing. Never 0.
+    """
+    rays = camera_rays(K, width, height)
+    n_c, d_c = plane_in_camera(plane, np.asarray(world_to_camera, dtype=np.float64))
+    denom = rays @ n_c
+    cosine = np.abs(denom) / np.linalg.norm(rays, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = d_c / denom
+    z[(cosine < min_ray_cosine) | ~(z > 0)] = np.nan
+    return z.astype(np.float32)
+
+
+def plane_normals_camera(plane: Plane, world_to_camera: np.ndarray, K: np.ndarray, width: int, height: int) -> np.ndarray:
+    """[H, W, 3] the plane's camera-frame unit normal at each pixel, flipped to face the camera
+    (n . ray < 0) pixel by pixel, as a surface seen from the camera's side."""
+    rays = camera_rays(K, width, height)
+    n_c, _ = plane_in_camera(plane, np.asarray(world_to_camera, dtype=np.float64))
+    n = np.broadcast_to(n_c, rays.shape).copy()
+    away = (rays @ n_c) > 0
+    n[away] = -n_c
+    return n.astype(np.float32)
+
+
+@dataclass(frozen=True)
+class ScaleShift:
+    """depth_out = scale x depth_in + shift."""
+
+    scale: float
+    shift: float
+
+    def apply(self, depth: np.ndarray) -> np.ndarray:
+        return self.scale * depth + self.shift
+
+
+def fit_scale_shift(source: np.ndarray, target: np.ndarray) -> ScaleShift | None:
+    """Least-squares scale and shift taking `source` [M] to `target` [M]; None when degenerate
+    (fewer than 2 values, no spread, or a non-positive scale)."""
+    s = np.asarray(source, dtype=np.float64)
+    t = np.asarray(target, dtype=np.float64)
+    if len(s) < 2 or np.ptp(s) <= 0:
+        return None
+    A = np.stack([s, np.ones_like(s)], axis=1)
+    (scale, shift), *_ = np.linalg.lstsq(A, t, rcond=None)
+    if not scale > 0:
+        return None
+    return ScaleShift(float(scale), float(shift))
+
+
+@dataclass(frozen=True)
+class PlaneAwareDepth:
+    """One view's supervision for the structure loss.
+
+    Attributes:
+        depth: [H, W] float32 z-depth; NaN where invalid (never 0).
+        normals: [H, W, 3] float32 camera-frame unit normals facing the camera; NaN where invalid.
+        source: [H, W] uint8 DepthSource of each pixel.
+        alignment: the scale/shift applied to the initial depth, None when none was used.
+    """
+
+    depth: np.ndarray
+    normals: np.ndarray
+    source: np.ndarray
+    alignment: ScaleShift | None
+
+
+def _valid(depth: np.ndarray) -> np.ndarray:
+    return np.isfinite(depth) & (depth > 0)
+
+
+def plane_aware_depth(
+    *,
+    labels: np.ndarray,
+    local_planes: dict[int, Plane],
+    K: np.ndarray,
+    world_to_camera: np.ndarray,
+    chart_depth: np.ndarray,
+    chart_normals: np.ndarray,
+    initial_depth: np.ndarray | None,
+    visible_views: np.ndarray,
+    min_visible_views: int,
+    min_ray_cosine: float,
+    max_depth_ratio: float,
+    min_alignment_pixels: int,
+    initial_normals: np.ndarray | None = None,
+) -> PlaneAwareDepth:
+    """Compose a view's plane-aware depth.
+
+    Args:
+        labels: [H, W] int local plane per pixel (negative: none).
+        local_planes: local id -> the fitted world plane of its global plane; labels without
+            an entry (planes that could not be fitted) are treated as non-plane pixels.
+        K, world_to_camera: the view's camera.
+        chart_depth: [H, W] chart depth (NaN or <= 0 unknown); chart_normals: [H, W, 3].
+        initial_depth: [H, W] initial (monocular / stereo) depth, or None.
+        visible_views: [H, W] int how many views see each pixel's point, itself included.
+        min_visible_views: non-plane pixels seen by fewer views count as unobserved.
+        min_ray_cosine: grazing-ray limit of `ray_plane_depth`.
+        max_depth_ratio: plane depths further than this factor from a valid chart depth are
+            rejected (a wrong plane or a mask bleeding over an occluder).
+        min_alignment_pixels: fewer valid plane pixels: the initial depth is aligned on the
+            visible chart pixels instead.
+        initial_normals: [H, W, 3] normals for the pixels filled from the initial depth; None
+            uses the chart normals there.
+    Returns:
+        PlaneAwareDepth.
+    """
+    h, w = labels.shape
+    depth = np.full((h, w), np.nan, dtype=np.float32)
+    normals = np.full((h, w, 3), np.nan, dtype=np.float32)
+    source = np.full((h, w), DepthSource.INVALID, dtype=np.uint8)
+    chart_ok = _valid(chart_depth)
+    fitted_mask = np.zeros((h, w), dtype=bool)
+    for local_id, plane in local_planes.items():
+        mask = labels == local_id
+        if not mask.any():
+            continue
+        fitted_mask |= mask
+        z = ray_plane_depth(plane, K, world_to_camera, w, h, min_ray_cosine=min_ray_cosine)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = z / np.where(chart_ok, chart_depth, np.nan)
+        off = chart_ok & ((ratio > max_depth_ratio) | (ratio < 1.0 / max_depth_ratio))
+        take = mask & _valid(z) & ~off
+        depth[take] = z[take]
+        normals[take] = plane_normals_camera(plane, world_to_camera, K, w, h)[take]
+        source[take] = DepthSource.PLANE
+    seen = visible_views >= min_visible_views
+    rest = source == DepthSource.INVALID
+    chart_take = rest & chart_ok & (seen | fitted_mask | (initial_depth is None))
+    depth[chart_take] = chart_depth[chart_take]
+    normals[chart_take] = chart_normals[chart_take]
+    source[chart_take] = DepthSource.CHART
+    alignment = None
+    unobserved = (source == DepthSource.INVALID) & ~fitted_mask
+    if initial_depth is not None and unobserved.any():
+        init_ok = _valid(initial_depth)
+        on_plane = (source == DepthSource.PLANE) & init_ok
+        if on_plane.sum() < min_alignment_pixels:
+            on_plane = (source == DepthSource.CHART) & init_ok
+        alignment = fit_scale_shift(initial_depth[on_plane], depth[on_plane])
+        fill_normals = chart_normals if initial_normals is None else initial_normals
+        if alignment is not None:
+            aligned = alignment.apply(initial_depth)
+            take = unobserved & init_ok & (aligned > 0)
+            depth[take] = aligned[take]
+            normals[take] = fill_normals[take]
+            source[take] = DepthSource.INITIAL
+        rest = (source == DepthSource.INVALID) & chart_ok
+        depth[rest] = chart_depth[rest]
+        normals[rest] = chart_normals[rest]
+        source[rest] = DepthSource.CHART
+    return PlaneAwareDepth(depth=depth, normals=normals, source=source, alignment=alignment)
