@@ -78,7 +78,8 @@ def test_three_planes_are_found_and_the_small_patch_dropped():
         best = max(range(masks.count), key=lambda i: iou(masks.mask(i), region))
         assert iou(masks.mask(best), region) > 0.9
         assert masks.normals[best] @ expected > 0.99
-    assert np.all(masks.labels[10:18, 10:18] == NO_PLANE), "patch under 1% of the image"
+    # The patch (under 1% of the image) is no plane; the median blur may round its corners.
+    assert np.all(masks.labels[11:17, 11:17] == NO_PLANE)
     assert list(masks.areas) == sorted(masks.areas, reverse=True)
     again = plane_masks(normals, whole_image, NormalClusterConfig(), seed=0)
     np.testing.assert_array_equal(masks.labels, again.labels)

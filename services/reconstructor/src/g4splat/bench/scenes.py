@@ -69,6 +69,11 @@ def run(args: argparse.Namespace) -> int:
     emit(
         "scenes",
         results,
-        config={"width": config.width, "height": config.height, "views": config.views, "workers": workers},
+        config={
+            "width": config.width,
+            "height": config.height,
+            "views": config.views,
+            "workers": workers,
+        },
     )
     return 0

@@ -23,9 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     synth.add_argument("--out", required=True, type=Path, help="new (or empty) scene folder")
     synth.add_argument("--seed", type=int, default=0, help="same seed, same scene (default 0)")
-    synth.add_argument(
-        "--kind", choices=[k.value for k in RoomKind], default=RoomKind.LIVING.value
-    )
+    synth.add_argument("--kind", choices=[k.value for k in RoomKind], default=RoomKind.LIVING.value)
     defaults = SynthConfig()
     synth.add_argument("--views", type=int, default=defaults.views, help="views on the path")
     synth.add_argument("--width", type=int, default=defaults.width)

@@ -7,6 +7,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from g4splat.eval.config import EvalConfig
 from g4splat.ingest.config import IngestConfig
 from g4splat.mesh.config import MeshConfig
+from g4splat.planes.config import PlanesConfig
 from g4splat.poses.config import PosesConfig
 from g4splat.render.raster_config import RasterConfig
 from g4splat.train.config import TrainConfig
@@ -37,6 +38,10 @@ class PipelineConfig(BaseModel):
     )
     eval: EvalConfig = Field(
         default_factory=EvalConfig, description="Metrics against ground truth (g4splat eval)."
+    )
+    planes: PlanesConfig = Field(
+        default_factory=PlanesConfig,
+        description="Plane masks, global 3D planes, RANSAC fits and plane-aware depth (planes stage).",
     )
     train: TrainConfig = Field(
         default_factory=TrainConfig,

@@ -52,10 +52,14 @@ _POSES_TEST: dict[str, Any] = {"min_points": 20, "triangulation": {"max_num_feat
 _INGEST_CPU: dict[str, Any] = {"max_image_size": 960, "video": {"target_frames": 24}}
 _INGEST_TEST: dict[str, Any] = {"max_image_size": 320, "video": {"target_frames": 8}}
 
+# Planes: test fits fewer RANSAC hypotheses on fewer points; the masks' thresholds are
+# fractions of the image and need no change.
+_PLANES_TEST: dict[str, Any] = {"fit": {"trials": 200, "max_points": 5000}, "merge": {"points_per_view": 5000}}
+
 PRESETS: dict[Preset, dict[str, Any]] = {
     Preset.PAPER: {},
     Preset.CPU: {"train": _TRAIN_CPU, "mesh": _MESH_CPU, "ingest": _INGEST_CPU},
-    Preset.TEST: {"eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST, "mesh": _MESH_TEST, "poses": _POSES_TEST, "ingest": _INGEST_TEST},
+    Preset.TEST: {"eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST, "mesh": _MESH_TEST, "poses": _POSES_TEST, "ingest": _INGEST_TEST, "planes": _PLANES_TEST},
 }
 
 

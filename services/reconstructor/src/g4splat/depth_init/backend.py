@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import Enum
 from typing import Protocol
@@ -86,6 +86,14 @@ class DepthView:
             raise ValueError(f"view {self.camera.name!r}: image must be [{h}, {w}, 3], got {self.image.shape}")
 
 
+Progress = Callable[[float, str], None]
+"""Receives (fraction done in [0, 1], message); may raise to stop (e.g. on cancellation)."""
+
+
+def no_progress(fraction: float, message: str = "") -> None:
+    pass
+
+
 class DepthBackend(Protocol):
     """Estimates depth for a set of views of one scene.
 
@@ -94,6 +102,6 @@ class DepthBackend(Protocol):
 
     name: str
 
-    def estimate_views(self, views: Sequence[DepthView]) -> list[DepthEstimate]:
+    def estimate_views(self, views: Sequence[DepthView], progress: Progress = no_progress) -> list[DepthEstimate]:
         """One estimate per view, each of its view's image size, in order."""
         ...

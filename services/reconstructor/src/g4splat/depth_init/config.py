@@ -111,7 +111,11 @@ class MvsConfig(BaseModel):
         "pixels (at the stereo resolution) ...",
     )
     consistency_relative_depth: float = Field(
-        0.01, gt=0.0, description="... and its depth within this relative difference (MVSNet / COLMAP style)."
+        0.02,
+        gt=0.0,
+        description="... and its depth within this relative difference. MVSNet uses 0.01; a CPU-sized "
+        "sweep's plane spacing (about 2% of depth with 64 planes over a 3x range) makes that drop "
+        "a third of the correct pixels.",
     )
     min_consistent_sources: int = Field(
         1,

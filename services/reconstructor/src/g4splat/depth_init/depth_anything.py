@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from g4splat.depth_init.backend import DepthEstimate, DepthKind, DepthView
+from g4splat.depth_init.backend import DepthEstimate, DepthKind, DepthView, Progress, no_progress
 from g4splat.depth_init.config import DepthAnythingSettings
 
 WEIGHTS_SUBDIR = "depth_anything_v2"
@@ -100,5 +100,9 @@ class DepthAnythingV2Backend:
         values = disparity[0, 0].cpu().numpy().astype(np.float32)
         return DepthEstimate(values=values, kind=DepthKind.DISPARITY, confidence=np.isfinite(values).astype(np.float32))
 
-    def estimate_views(self, views: Sequence[DepthView]) -> list[DepthEstimate]:
-        return [self.estimate(view.image) for view in views]
+    def estimate_views(self, views: Sequence[DepthView], progress: Progress = no_progress) -> list[DepthEstimate]:
+        estimates = []
+        for i, view in enumerate(views):
+            progress(i / len(views), f"depth anything v2: {view.camera.name}")
+            estimates.append(self.estimate(view.image))
+        return estimates

@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from g4splat_shared.camera import Camera
 from torch import Tensor
 
-from g4splat.depth_init.backend import DepthEstimate, DepthKind, DepthView
+from g4splat.depth_init.backend import DepthEstimate, DepthKind, DepthView, Progress, no_progress
 from g4splat.depth_init.config import MvsConfig
 from g4splat.depth_init.projection import (
     backproject,
@@ -312,7 +312,7 @@ class MvsBackend:
     def __init__(self, config: MvsConfig) -> None:
         self.config = config
 
-    def estimate_views(self, views: Sequence[DepthView]) -> list[DepthEstimate]:
+    def estimate_views(self, views: Sequence[DepthView], progress: Progress = no_progress) -> list[DepthEstimate]:
         """Depth for every view, each matched against its `select_sources` neighbours.
 
         Raises:
@@ -333,6 +333,7 @@ class MvsBackend:
         K, w2c = camera_tensors(stereo_cameras, torch.float64)
         results, source_lists = [], []
         for r, view in enumerate(views):
+            progress(r / len(views), f"plane sweep: {view.camera.name}")
             near, far = view.depth_range or fallback
             sources = select_sources(stereo_cameras, r, float(np.sqrt(near * far)), config)
             source_lists.append(sources)
@@ -351,6 +352,7 @@ class MvsBackend:
             )
         depths = [res.depth for res in results]
         if config.min_consistent_sources > 0:
+            progress(1.0, "geometric consistency")
             counts = consistent_source_counts(depths, K, w2c, source_lists, config)
             depths = [
                 torch.where(c >= config.min_consistent_sources, d, torch.full_like(d, float("nan")))

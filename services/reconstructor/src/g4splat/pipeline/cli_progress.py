@@ -1,14 +1,17 @@
-"""A `ProgressSink` for the terminal: one tqdm bar per stage on a terminal, one line per
-stage otherwise (logs, CI), always on stderr."""
+"""A `ProgressSink` for the terminal: one tqdm bar per stage on a terminal; otherwise (logs,
+CI) a line at every tenth of a stage that takes a while, and one when it ends. On stderr."""
 
 from __future__ import annotations
 
 import sys
+import time
 from typing import IO
 
 from tqdm import tqdm
 
 _STEPS = 1000
+# Without a terminal, stages shorter than this print only their final line.
+_QUIET_SECONDS = 5.0
 
 
 class TqdmProgress:
@@ -19,10 +22,14 @@ class TqdmProgress:
         self._bars = bool(getattr(self._stream, "isatty", lambda: False)())
         self._bar: tqdm | None = None
         self._label = ""
+        self._logged_tenths = 0
+        self._started = time.monotonic()
 
     def stage_started(self, name: str, index: int, total: int) -> None:
         self._close()
         self._label = f"[{index + 1}/{total}] {name}"
+        self._logged_tenths = 0
+        self._started = time.monotonic()
         if self._bars:
             self._bar = tqdm(
                 total=_STEPS,
@@ -36,6 +43,11 @@ class TqdmProgress:
 
     def stage_progress(self, name: str, fraction: float, message: str = "") -> None:
         if self._bar is None:
+            tenths = int(fraction * 10)
+            slow = time.monotonic() - self._started >= _QUIET_SECONDS
+            if slow and 0 < tenths < 10 and tenths > self._logged_tenths:
+                self._logged_tenths = tenths
+                print(f"{self._label:<22} {100 * fraction:3.0f}% {message}", file=self._stream, flush=True)
             return
         self._bar.n = int(round(fraction * _STEPS))
         self._bar.set_postfix_str(message, refresh=False)

@@ -5,6 +5,12 @@ from __future__ import annotations
 import numpy as np
 from g4splat_shared.camera import Camera
 
+from g4splat.planes.global_planes import LocalPlane, PlaneRef
+from g4splat.planes.ransac_fit import least_squares_plane
+
+MAX_FIT_PIXELS = 20_000
+"""A local plane's geometry is fitted to at most this many of its pixels (regular stride)."""
+
 
 def associate_points(
     points: np.ndarray,
@@ -52,3 +58,38 @@ def associate_points(
     idx, label = idx[order], label[order]
     bounds = np.searchsorted(label, np.arange(count + 1))
     return [np.unique(idx[bounds[i] : bounds[i + 1]]) for i in range(count)]
+
+
+def view_local_planes(
+    view: str,
+    camera: Camera,
+    depth: np.ndarray,
+    labels: np.ndarray,
+    points: np.ndarray,
+    *,
+    depth_tolerance: float,
+) -> list[LocalPlane]:
+    """The local planes of one view, ready to merge.
+
+    Each plane's geometry is the least-squares plane of its own pixels lifted with `depth`,
+    its normal facing the camera; its point set comes from `associate_points`. Planes with
+    fewer than 3 pixels of valid depth are left out.
+
+    Args:
+        view: the view's image name.
+        camera, depth, labels, depth_tolerance: as in `associate_points`.
+        points: [N, 3] the scene cloud.
+    """
+    ids = associate_points(points, camera, depth, labels, depth_tolerance=depth_tolerance)
+    lifted = camera.unproject_depth(np.nan_to_num(depth.astype(np.float64), nan=0.0))
+    ok = np.isfinite(depth) & (depth > 0)
+    out = []
+    for local_id, point_ids in enumerate(ids):
+        pixels = lifted[(labels == local_id) & ok]
+        if len(pixels) < 3:
+            continue
+        pixels = pixels[:: max(1, len(pixels) // MAX_FIT_PIXELS)]
+        plane = least_squares_plane(pixels)
+        plane = plane.oriented(camera.center - plane.centroid)
+        out.append(LocalPlane(ref=PlaneRef(view, local_id), point_ids=point_ids, plane=plane))
+    return out

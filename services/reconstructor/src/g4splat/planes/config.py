@@ -198,6 +198,12 @@ class FitConfig(BaseModel):
     refit_rounds: int = Field(
         2, ge=1, description="Refit, recollect inliers within the residual, refit again this many times."
     )
+    score_points: int = Field(
+        4096,
+        ge=3,
+        description="RANSAC hypotheses are counted on a seeded sample of this many points (speed; "
+        "the inliers of the winner are then taken from all points).",
+    )
 
 
 class PlaneDepthConfig(BaseModel):

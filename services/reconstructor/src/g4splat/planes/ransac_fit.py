@@ -77,7 +77,8 @@ def least_squares_plane(
 
 
 def _hypotheses(points: np.ndarray, trials: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    picks = np.stack([rng.choice(len(points), 3, replace=False) for _ in range(trials)])
+    picks = rng.integers(0, len(points), size=(trials, 3))
+    picks = picks[(picks[:, 0] != picks[:, 1]) & (picks[:, 1] != picks[:, 2]) & (picks[:, 0] != picks[:, 2])]
     a, b, c = points[picks[:, 0]], points[picks[:, 1]], points[picks[:, 2]]
     normals = np.cross(b - a, c - a)
     length = np.linalg.norm(normals, axis=1)
@@ -95,13 +96,15 @@ def ransac_plane(
     prior_normal: np.ndarray | None = None,
     prior_weight: float = 0.0,
     refit_rounds: int = 2,
+    score_points: int = 4096,
     chunk: int = 64,
 ) -> RansacResult:
     """Fit a plane robustly.
 
     Each trial draws three points; the hypothesis with the most points within `residual`
-    wins (ties: the smaller sum of truncated squared residuals, MSAC). Its inliers are refitted
-    by `least_squares_plane` (with the prior), inliers recollected within `residual` and
+    wins (ties: the smaller sum of truncated squared residuals, MSAC), counted on a seeded
+    sample of at most `score_points` points. Its inliers among all points are refitted by
+    `least_squares_plane` (with the prior), inliers recollected within `residual` and
     refitted, `refit_rounds` times.
 
     Args:
@@ -111,7 +114,8 @@ def ransac_plane(
         seed: the same points and seed give the same plane.
         prior_normal, prior_weight: see `least_squares_plane`.
         refit_rounds: refit/recollect rounds, >= 1.
-        chunk: hypotheses scored at once (memory: chunk x N).
+        score_points: hypotheses are scored on at most this many points.
+        chunk: hypotheses scored at once (memory: chunk x score_points).
     Returns:
         RansacResult (normal oriented like `prior_normal` when given).
     """
@@ -123,9 +127,10 @@ def ransac_plane(
     if len(normals) == 0:
         plane = least_squares_plane(x, prior_normal, prior_weight)
         return RansacResult(plane=plane, inliers=np.abs(plane.distances(x)) <= residual)
+    scored = x if len(x) <= score_points else x[rng.choice(len(x), score_points, replace=False)]
     best = (-1, np.inf, 0)
     for start in range(0, len(normals), chunk):
-        d = np.abs(x @ normals[start : start + chunk].T - offsets[start : start + chunk])
+        d = np.abs(scored @ normals[start : start + chunk].T - offsets[start : start + chunk])
         counts = (d <= residual).sum(axis=0)
         costs = (np.minimum(d, residual) ** 2).sum(axis=0)
         for j in range(len(counts)):

@@ -184,7 +184,7 @@ class SamSegmenter:
                 stable = stability_scores(logits, 0.0, c.stability_offset)
                 keep = (iou >= c.pred_iou_threshold) & (stable >= c.stability_threshold)
                 masks = logits[keep] > 0.0
-                nonempty = masks.reshape(len(masks), -1).any(axis=1)
+                nonempty = masks.any(axis=(1, 2))
                 masks_out.append(masks[nonempty])
                 scores_out.append(iou[keep][nonempty])
         masks = np.concatenate(masks_out) if masks_out else np.zeros((0, h, w), bool)

@@ -11,11 +11,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.cluster.vq import kmeans2
-from scipy.spatial import cKDTree
-
-_VOCABULARY_SAMPLE = 100_000
+_VOCABULARY_SAMPLE = 20_000
 """Descriptors the vocabulary is clustered from (a random subset when there are more)."""
+_KMEANS_ITERATIONS = 8
+_ASSIGN_BLOCK = 8192
 
 
 def sequential_pairs(count: int, overlap: int, quadratic: bool) -> set[tuple[int, int]]:
@@ -51,19 +50,43 @@ def word_signatures(descriptors: Sequence[np.ndarray], words: int, seed: int = 0
         return np.zeros((len(arrays), 1))
     stacked = np.concatenate(present, axis=0)
     sample = stacked[rng.choice(len(stacked), min(len(stacked), _VOCABULARY_SAMPLE), replace=False)]
-    k = min(words, len(sample))
-    centroids, _ = kmeans2(sample, k, minit="++", seed=rng)
-    tree = cKDTree(centroids)
+    centroids = kmeans(sample, min(words, len(sample)), rng)
+    k = len(centroids)
     counts = np.zeros((len(arrays), k))
     for i, a in enumerate(arrays):
         if len(a):
-            _, word = tree.query(a)
-            counts[i] = np.bincount(word, minlength=k)
+            counts[i] = np.bincount(nearest_centroid(a, centroids), minlength=k)
     document_frequency = (counts > 0).sum(axis=0)
     idf = np.log(len(arrays) / np.maximum(document_frequency, 1))
     weighted = counts / np.maximum(counts.sum(axis=1, keepdims=True), 1) * idf
     norms = np.linalg.norm(weighted, axis=1, keepdims=True)
     return weighted / np.where(norms > 0, norms, 1.0)
+
+
+def nearest_centroid(points: np.ndarray, centroids: np.ndarray) -> np.ndarray:
+    """[N] index of the nearest of `centroids` [K, D] (Euclidean) for each of `points` [N, D]."""
+    c = np.asarray(centroids, dtype=np.float32)
+    c_sq = (c * c).sum(axis=1)
+    out = np.empty(len(points), dtype=np.int64)
+    for start in range(0, len(points), _ASSIGN_BLOCK):
+        block = np.asarray(points[start : start + _ASSIGN_BLOCK], dtype=np.float32)
+        # |x - c|^2 = |x|^2 - 2 x.c + |c|^2; |x|^2 does not change the argmin.
+        out[start : start + len(block)] = np.argmin(c_sq - 2.0 * block @ c.T, axis=1)
+    return out
+
+
+def kmeans(points: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+    """[k', D] centroids (k' <= k) of Lloyd's k-means on `points` [N, D], started from k
+    distinct random points; clusters that empty out are dropped."""
+    x = np.asarray(points, dtype=np.float32)
+    centroids = x[rng.choice(len(x), min(k, len(x)), replace=False)]
+    for _ in range(_KMEANS_ITERATIONS):
+        label = nearest_centroid(x, centroids)
+        order = np.argsort(label, kind="stable")
+        used, starts = np.unique(label[order], return_index=True)
+        sums = np.add.reduceat(x[order], starts, axis=0)
+        centroids = sums / np.bincount(label)[used][:, None]
+    return centroids
 
 
 def loop_closure_pairs(signatures: np.ndarray, period: int, num_images: int) -> set[tuple[int, int]]:

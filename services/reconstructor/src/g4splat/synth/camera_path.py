@@ -20,15 +20,24 @@ from g4splat.synth.config import SynthConfig
 from g4splat.synth.floorplan import WalkableMap
 from g4splat.synth.render import SceneRaycaster
 
+# The walk is resampled this finely, then smoothed over this length: people do not turn
+# on the spot.
 _STEP_M = 0.02
 _SMOOTHING_M = 0.3
+# Viewing directions are searched in 5 degree steps; a view this deep counts as fully open
+# (a room is about 5 m across).
 _YAW_BINS = 72
 _OPEN_DEPTH_M = 4.0
+# Pull of the walking direction on the viewing direction, and of a per-path random liking
+# for some directions, so that two paths through one room do not look the same way.
 _HEADING_WEIGHT = 0.25
 _WHIM_WEIGHT = 0.1
+# Routes pay extra near obstacles (cost x (1 + pull / clearance)), so they keep to the
+# middle of the free floor; waypoints are at least a metre apart.
 _CENTRELINE_PULL_M = 0.3
 _MIN_LEG_M = 1.0
 _MAX_LEGS = 200
+# Clearance is checked on depth images this many times smaller than the views.
 _CHECK_DOWNSCALE = 8
 
 
@@ -50,8 +59,12 @@ class PathPlan:
     def world_to_camera(self) -> np.ndarray:
         """[V, 4, 4] poses, OpenCV axes."""
         out = []
-        for p, yaw, pitch, roll in zip(self.positions, self.yaw, self.pitch, self.roll, strict=True):
-            forward = np.array([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), np.sin(pitch)])
+        for p, yaw, pitch, roll in zip(
+            self.positions, self.yaw, self.pitch, self.roll, strict=True
+        ):
+            forward = np.array(
+                [np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), np.sin(pitch)]
+            )
             pose = look_at(p, p + forward, np.array([0.0, 0.0, 1.0]))
             c, s = np.cos(roll), np.sin(roll)
             spin = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -72,12 +85,11 @@ def wander(rng: np.random.Generator, count: int, period: float) -> np.ndarray:
     return total / amplitudes.sum()
 
 
-def _floor_graph(walkable: WalkableMap) -> tuple[csr_matrix, np.ndarray, np.ndarray]:
+def _floor_graph(walkable: WalkableMap) -> tuple[csr_matrix, np.ndarray]:
     """The walkable cells as a graph with 8-neighbour edges that cost more near obstacles.
 
     Returns:
-        graph: [K, K] sparse edge costs; centres: [K, 2] cell centres; index: [ny, nx] node
-        of each cell (-1 where not walkable).
+        graph: [K, K] sparse edge costs; centres: [K, 2] cell centres (node order).
     """
     mask = walkable.mask
     index = np.full(mask.shape, -1, dtype=np.int64)
@@ -97,13 +109,18 @@ def _floor_graph(walkable: WalkableMap) -> tuple[csr_matrix, np.ndarray, np.ndar
         costs.append(step * (1.0 + _CENTRELINE_PULL_M / np.maximum(near, walkable.cell)))
     rows_, cols_, costs_ = (np.concatenate(x) for x in (rows, cols, costs))
     graph = csr_matrix(
-        (np.concatenate([costs_, costs_]), (np.concatenate([rows_, cols_]), np.concatenate([cols_, rows_]))),
+        (
+            np.concatenate([costs_, costs_]),
+            (np.concatenate([rows_, cols_]), np.concatenate([cols_, rows_])),
+        ),
         shape=(len(iy), len(iy)),
     )
-    return graph, walkable.cells(), index
+    return graph, walkable.cells()
 
 
-def waypoint_walk(walkable: WalkableMap, length: float, rng: np.random.Generator) -> np.ndarray | None:
+def waypoint_walk(
+    walkable: WalkableMap, length: float, rng: np.random.Generator
+) -> np.ndarray | None:
     """A walk of at least `length` metres through random waypoints of the walkable floor.
 
     Legs between waypoints follow the cheapest route on the floor graph, which keeps to the
@@ -113,7 +130,7 @@ def waypoint_walk(walkable: WalkableMap, length: float, rng: np.random.Generator
     Returns:
         [M, 2] points along the walk, or None when the floor is too small to walk.
     """
-    graph, centres, _ = _floor_graph(walkable)
+    graph, centres = _floor_graph(walkable)
     clearance = walkable.clearance_at(centres)
     if len(centres) < 2:
         return None
@@ -159,7 +176,9 @@ def _resample(points: np.ndarray, count: int, spacing: float) -> np.ndarray | No
     targets = np.arange(count) * spacing
     if arc[-1] < targets[-1]:
         return None
-    return np.column_stack([np.interp(targets, arc, points[:, 0]), np.interp(targets, arc, points[:, 1])])
+    return np.column_stack(
+        [np.interp(targets, arc, points[:, 0]), np.interp(targets, arc, points[:, 1])]
+    )
 
 
 def look_scores(
@@ -188,7 +207,11 @@ def look_scores(
     ray_pitch = pitch[:, None, None, None] + dv[None, None, None, :]
     ray_yaw, ray_pitch = np.broadcast_arrays(ray_yaw, ray_pitch)
     directions = np.stack(
-        [np.cos(ray_pitch) * np.cos(ray_yaw), np.cos(ray_pitch) * np.sin(ray_yaw), np.sin(ray_pitch)],
+        [
+            np.cos(ray_pitch) * np.cos(ray_yaw),
+            np.cos(ray_pitch) * np.sin(ray_yaw),
+            np.sin(ray_pitch),
+        ],
         axis=-1,
     )
     origins = np.broadcast_to(positions[:, None, None, None, :], directions.shape)

@@ -47,7 +47,9 @@ def contact_sheet(
         small = Image.fromarray(thumb.image).resize((thumb_width, thumb_height), Image.LANCZOS)
         sheet.paste(small, (x, y))
         if thumb.highlighted:
-            draw.rectangle([x, y, x + thumb_width - 1, y + thumb_height - 1], outline=_TRAIN_BORDER, width=3)
+            draw.rectangle(
+                [x, y, x + thumb_width - 1, y + thumb_height - 1], outline=_TRAIN_BORDER, width=3
+            )
         draw.text((x + 2, y + thumb_height + 1), thumb.name, fill=_TEXT, font=font)
     return sheet
 
@@ -68,7 +70,9 @@ def scene_thumbnails(scene: Scene, selection: ViewSelection = ViewSelection.ALL)
     """
     selection = ViewSelection(selection)
     if selection != ViewSelection.ALL and scene.split is None:
-        raise ValueError(f"scene {scene.root} has no split.json to pick {selection.value} views from")
+        raise ValueError(
+            f"scene {scene.root} has no split.json to pick {selection.value} views from"
+        )
     train = set(scene.train_names()) if scene.split is not None else set()
     names = {
         ViewSelection.ALL: scene.image_names,

@@ -22,7 +22,9 @@ class Rect:
     def around(points: np.ndarray) -> Rect:
         """The bounding rectangle of [N, 2+] points (only x, y are used)."""
         p = np.asarray(points, dtype=np.float64)
-        return Rect(float(p[:, 0].min()), float(p[:, 1].min()), float(p[:, 0].max()), float(p[:, 1].max()))
+        return Rect(
+            float(p[:, 0].min()), float(p[:, 1].min()), float(p[:, 0].max()), float(p[:, 1].max())
+        )
 
     @property
     def area(self) -> float:
@@ -32,7 +34,9 @@ class Rect:
         return Rect(self.x0 - margin, self.y0 - margin, self.x1 + margin, self.y1 + margin)
 
     def overlaps(self, other: Rect) -> bool:
-        return self.x0 < other.x1 and other.x0 < self.x1 and self.y0 < other.y1 and other.y0 < self.y1
+        return (
+            self.x0 < other.x1 and other.x0 < self.x1 and self.y0 < other.y1 and other.y0 < self.y1
+        )
 
     def contains(self, other: Rect, tolerance: float = 1e-6) -> bool:
         return (
@@ -106,7 +110,11 @@ class WalkableMap:
         ix = np.round((xy[:, 0] - self.origin[0]) / self.cell).astype(np.int64)
         iy = np.round((xy[:, 1] - self.origin[1]) / self.cell).astype(np.int64)
         inside = (ix >= 0) & (iy >= 0) & (ix < self.mask.shape[1]) & (iy < self.mask.shape[0])
-        return np.clip(ix, 0, self.mask.shape[1] - 1), np.clip(iy, 0, self.mask.shape[0] - 1), inside
+        return (
+            np.clip(ix, 0, self.mask.shape[1] - 1),
+            np.clip(iy, 0, self.mask.shape[0] - 1),
+            inside,
+        )
 
     def walkable(self, xy: np.ndarray) -> np.ndarray:
         """[N] bool for [N, 2] floor points."""
@@ -139,13 +147,15 @@ def walkable_map(
     ys = room.y0 + (np.arange(ny) + 0.5) * cell
     X, Y = np.meshgrid(xs, ys)
     inner = room.inflated(-wall_margin)
-    free = (X >= inner.x0) & (X <= inner.x1) & (Y >= inner.y0) & (Y <= inner.y1)
+    free = (inner.x0 <= X) & (inner.x1 >= X) & (inner.y0 <= Y) & (inner.y1 >= Y)
     for rect in obstacles:
         r = rect.inflated(obstacle_margin)
-        free &= ~((X >= r.x0) & (X <= r.x1) & (Y >= r.y0) & (Y <= r.y1))
+        free &= ~((r.x0 <= X) & (r.x1 >= X) & (r.y0 <= Y) & (r.y1 >= Y))
     labels, count = ndimage.label(free)
     if count > 1:
         sizes = ndimage.sum(free, labels, index=np.arange(1, count + 1))
         free = labels == (1 + int(np.argmax(sizes)))
     clearance = ndimage.distance_transform_edt(free) * cell
-    return WalkableMap(mask=free, clearance=clearance, origin=(float(xs[0]), float(ys[0])), cell=cell)
+    return WalkableMap(
+        mask=free, clearance=clearance, origin=(float(xs[0]), float(ys[0])), cell=cell
+    )

@@ -92,7 +92,9 @@ def table_lamp(base: np.ndarray, palette: Palette, rng: np.random.Generator) -> 
         [
             ellipsoid((0.07, 0.07, 0.06), b + [0, 0, 0.06], foot, 14, 8),
             cylinder(0.01, stem, b + [0, 0, 0.1], foot, segments=8),
-            cylinder(0.14, 0.18, b + [0, 0, 0.06 + stem], shade, segments=20, caps=False, top_radius=0.09),
+            cylinder(
+                0.14, 0.18, b + [0, 0, 0.06 + stem], shade, segments=20, caps=False, top_radius=0.09
+            ),
         ]
     )
 
@@ -115,7 +117,11 @@ def _book_row(
             if rng.random() < 0.5 and x + gap < x1:
                 vase = palette.ceramic()
                 r = min(gap / 2 - 0.01, 0.06)
-                parts.append(cylinder(r, rng.uniform(0.1, max_height * 0.9), [x + gap / 2, y - 0.12, z], vase, 14))
+                parts.append(
+                    cylinder(
+                        r, rng.uniform(0.1, max_height * 0.9), [x + gap / 2, y - 0.12, z], vase, 14
+                    )
+                )
             x += gap
             continue
         thickness = rng.uniform(0.018, 0.05)
@@ -151,7 +157,9 @@ def sofa(palette: Palette, rng: np.random.Generator, seats: int | None = None) -
     ]
     for i in range(seats):
         x0 = -half + arm + i * seat_w + 0.005
-        parts.append(box_between([x0, 0.2, 0.3], [x0 + seat_w - 0.01, d - 0.02, 0.43], cushion, _offset(rng)))
+        parts.append(
+            box_between([x0, 0.2, 0.3], [x0 + seat_w - 0.01, d - 0.02, 0.43], cushion, _offset(rng))
+        )
     pillow = palette.fabric()
     for i in range(seats):
         if seats > 1 and rng.random() < 0.35:
@@ -171,13 +179,21 @@ def coffee_table(palette: Palette, rng: np.random.Generator) -> Piece:
     wood = palette.wood()
     parts = _legs(w / 2 - 0.04, 0.04, d - 0.04, h, 0.045, wood, round_=bool(rng.random() < 0.5))
     parts.append(box_between([-w / 2, 0, h - 0.04], [w / 2, d, h], wood, _offset(rng)))
-    parts.append(box_between([-w / 2 + 0.03, 0.03, 0.12], [w / 2 - 0.03, d - 0.03, 0.14], wood, _offset(rng)))
-    parts.append(ellipsoid((0.13, 0.13, 0.05), [w * 0.2, d / 2, h + 0.04], palette.ceramic(), 18, 8))
+    parts.append(
+        box_between([-w / 2 + 0.03, 0.03, 0.12], [w / 2 - 0.03, d - 0.03, 0.14], wood, _offset(rng))
+    )
+    parts.append(
+        ellipsoid((0.13, 0.13, 0.05), [w * 0.2, d / 2, h + 0.04], palette.ceramic(), 18, 8)
+    )
     z = h
     for _ in range(int(rng.integers(1, 4))):
         bw, bd, bt = rng.uniform(0.18, 0.28), rng.uniform(0.13, 0.2), rng.uniform(0.02, 0.04)
         cx, cy = -w * 0.2 + rng.uniform(-0.02, 0.02), d / 2 + rng.uniform(-0.02, 0.02)
-        parts.append(box_between([cx - bw / 2, cy - bd / 2, z], [cx + bw / 2, cy + bd / 2, z + bt], palette.book(bw)))
+        parts.append(
+            box_between(
+                [cx - bw / 2, cy - bd / 2, z], [cx + bw / 2, cy + bd / 2, z + bt], palette.book(bw)
+            )
+        )
         z += bt
     return _piece("coffee_table", parts, Placement.FREE)
 
@@ -193,7 +209,7 @@ def side_table(palette: Palette, rng: np.random.Generator) -> Piece:
     ]
     if rng.random() < 0.7:
         parts.append(table_lamp(np.array([0.0, r, h]), palette, rng))
-    return _piece("side_table", parts, Placement.FREE)
+    return _piece("side_table", parts, Placement.WALL)
 
 
 def tv_stand(palette: Palette, rng: np.random.Generator) -> Piece:
@@ -206,7 +222,14 @@ def tv_stand(palette: Palette, rng: np.random.Generator) -> Piece:
     door_w = (w - 0.04) / doors
     for i in range(doors):
         x0 = -w / 2 + 0.02 + i * door_w
-        parts.append(box_between([x0 + 0.005, d, 0.08], [x0 + door_w - 0.005, d + 0.015, h - 0.03], wood, _offset(rng)))
+        parts.append(
+            box_between(
+                [x0 + 0.005, d, 0.08],
+                [x0 + door_w - 0.005, d + 0.015, h - 0.03],
+                wood,
+                _offset(rng),
+            )
+        )
         parts.append(_handle(x0 + door_w / 2, d + 0.015, h - 0.09, metal))
     tv_w = min(w - 0.2, rng.uniform(1.0, 1.3))
     tv_h = tv_w * 9 / 16
@@ -216,7 +239,11 @@ def tv_stand(palette: Palette, rng: np.random.Generator) -> Piece:
         box_between([-0.15, 0.08, h], [0.15, 0.3, h + 0.02], bezel),
         box_between([-0.03, 0.14, h + 0.02], [0.03, 0.17, bottom + 0.1], bezel),
         box_between([-tv_w / 2, 0.1, bottom], [tv_w / 2, 0.14, bottom + tv_h], bezel),
-        box_between([-tv_w / 2 + 0.02, 0.14, bottom + 0.02], [tv_w / 2 - 0.02, 0.145, bottom + tv_h - 0.02], palette.artwork(dim=0.6)),
+        box_between(
+            [-tv_w / 2 + 0.02, 0.14, bottom + 0.02],
+            [tv_w / 2 - 0.02, 0.145, bottom + tv_h - 0.02],
+            palette.artwork(dim=0.6),
+        ),
     ]
     return _piece("tv_stand", parts, Placement.WALL)
 
@@ -250,7 +277,7 @@ def floor_lamp(palette: Palette, rng: np.random.Generator) -> Piece:
         cylinder(0.013, pole, [0, 0.22, 0.03], metal, 10),
         cylinder(0.22, 0.32, [0, 0.22, pole - 0.1], shade, 24, caps=False, top_radius=0.15),
     ]
-    return _piece("floor_lamp", parts, Placement.FREE)
+    return _piece("floor_lamp", parts, Placement.WALL)
 
 
 def plant(palette: Palette, rng: np.random.Generator) -> Piece:
@@ -266,16 +293,24 @@ def plant(palette: Palette, rng: np.random.Generator) -> Piece:
         cylinder(r_pot, h_pot, [0, cy, 0], pot, 20, top_radius=r_pot * 1.25),
         cylinder(0.015, centre_z - h_pot, [0, cy, h_pot], leaves[0], 8),
     ]
-    for _ in range(int(rng.integers(10, 22))):
+    for _ in range(int(rng.integers(16, 30))):
         direction = rng.normal(size=3)
         direction /= np.linalg.norm(direction)
         offset = direction * crown * rng.uniform(0.3, 0.9) * np.array([1.0, 1.0, 1.3])
-        radius = rng.uniform(0.07, 0.16)
+        radius = rng.uniform(0.05, 0.12)
         centre = np.array([0.0, cy, centre_z]) + offset
         centre[2] = max(centre[2], h_pot + radius * 0.6)
         squash = rng.uniform(0.5, 1.0)
-        parts.append(ellipsoid((radius, radius * rng.uniform(0.7, 1.0), radius * squash), centre, leaves[int(rng.integers(2))], 12, 8))
-    return _piece("plant", parts, Placement.FREE)
+        parts.append(
+            ellipsoid(
+                (radius, radius * rng.uniform(0.7, 1.0), radius * squash),
+                centre,
+                leaves[int(rng.integers(2))],
+                12,
+                8,
+            )
+        )
+    return _piece("plant", parts, Placement.WALL)
 
 
 def chair(palette: Palette, rng: np.random.Generator, wood: int | None = None) -> Piece:
@@ -286,20 +321,32 @@ def chair(palette: Palette, rng: np.random.Generator, wood: int | None = None) -
     parts = _legs(s / 2 - 0.02, 0.02, s - 0.02, seat - 0.04, 0.035, wood, round_=False)
     parts.append(box_between([-s / 2, 0, seat - 0.04], [s / 2, s, seat], wood, _offset(rng)))
     if rng.random() < 0.6:
-        parts.append(box_between([-s / 2 + 0.02, 0.04, seat], [s / 2 - 0.02, s - 0.02, seat + 0.03], palette.fabric()))
+        parts.append(
+            box_between(
+                [-s / 2 + 0.02, 0.04, seat], [s / 2 - 0.02, s - 0.02, seat + 0.03], palette.fabric()
+            )
+        )
     for px in (-s / 2 + 0.02, s / 2 - 0.02):
         parts.append(box_between([px - 0.0175, 0.0025, seat], [px + 0.0175, 0.0375, top], wood))
     for z in (top - 0.08, seat + 0.22):
-        parts.append(box_between([-s / 2 + 0.035, 0.005, z - 0.03], [s / 2 - 0.035, 0.035, z + 0.03], wood))
+        parts.append(
+            box_between([-s / 2 + 0.035, 0.005, z - 0.03], [s / 2 - 0.035, 0.035, z + 0.03], wood)
+        )
     return _piece("chair", parts, Placement.FREE)
 
 
 def table(palette: Palette, rng: np.random.Generator, wood: int | None = None) -> Piece:
     wood = palette.wood() if wood is None else wood
     w, d, h = rng.uniform(1.1, 1.5), rng.uniform(0.75, 0.9), rng.uniform(0.73, 0.77)
-    parts = _legs(w / 2 - 0.06, 0.06, d - 0.06, h - 0.04, 0.06, wood, round_=bool(rng.random() < 0.4))
+    parts = _legs(
+        w / 2 - 0.06, 0.06, d - 0.06, h - 0.04, 0.06, wood, round_=bool(rng.random() < 0.4)
+    )
     parts.append(box_between([-w / 2, 0, h - 0.04], [w / 2, d, h], wood, _offset(rng)))
-    parts.append(cylinder(0.08, 0.2, [rng.uniform(-0.2, 0.2), d / 2, h], palette.ceramic(), 16, top_radius=0.05))
+    parts.append(
+        cylinder(
+            0.08, 0.2, [rng.uniform(-0.2, 0.2), d / 2, h], palette.ceramic(), 16, top_radius=0.05
+        )
+    )
     return _piece("table", parts, Placement.FREE)
 
 
@@ -314,7 +361,11 @@ def desk(palette: Palette, rng: np.random.Generator) -> Piece:
     parts.append(box_between([px - 0.2, 0.05, 0.05], [px + 0.2, d - 0.05, h - 0.08], metal))
     for i in range(3):
         z0 = 0.07 + i * 0.2
-        parts.append(box_between([px - 0.19, d - 0.05, z0], [px + 0.19, d - 0.035, z0 + 0.18], palette.metal()))
+        parts.append(
+            box_between(
+                [px - 0.19, d - 0.05, z0], [px + 0.19, d - 0.035, z0 + 0.18], palette.metal()
+            )
+        )
         parts.append(_handle(px, d - 0.035, z0 + 0.14, metal))
     mx = -side * rng.uniform(0.0, 0.2)
     screen_w = rng.uniform(0.5, 0.65)
@@ -323,12 +374,26 @@ def desk(palette: Palette, rng: np.random.Generator) -> Piece:
     parts += [
         box_between([mx - 0.12, 0.12, h], [mx + 0.12, 0.3, h + 0.015], frame),
         box_between([mx - 0.025, 0.15, h], [mx + 0.025, 0.18, h + 0.2], frame),
-        box_between([mx - screen_w / 2, 0.16, h + 0.12], [mx + screen_w / 2, 0.2, h + 0.12 + screen_h], frame),
-        box_between([mx - screen_w / 2 + 0.015, 0.2, h + 0.135], [mx + screen_w / 2 - 0.015, 0.203, h + 0.105 + screen_h], palette.artwork(dim=0.7)),
+        box_between(
+            [mx - screen_w / 2, 0.16, h + 0.12],
+            [mx + screen_w / 2, 0.2, h + 0.12 + screen_h],
+            frame,
+        ),
+        box_between(
+            [mx - screen_w / 2 + 0.015, 0.2, h + 0.135],
+            [mx + screen_w / 2 - 0.015, 0.203, h + 0.105 + screen_h],
+            palette.artwork(dim=0.7),
+        ),
         box_between([mx - 0.22, 0.38, h], [mx + 0.22, 0.53, h + 0.02], palette.metal()),
     ]
     parts.append(cylinder(0.04, 0.1, [mx + 0.35 * side * -1, 0.45, h], palette.ceramic(), 16))
-    parts.append(box_between([mx + side * 0.3 - 0.1, 0.3, h], [mx + side * 0.3 + 0.11, 0.6, h + 0.01], palette.plaster()))
+    parts.append(
+        box_between(
+            [mx + side * 0.3 - 0.1, 0.3, h],
+            [mx + side * 0.3 + 0.11, 0.6, h + 0.01],
+            palette.plaster(),
+        )
+    )
     return _piece("desk", parts, Placement.WALL)
 
 
@@ -336,7 +401,10 @@ def office_chair(palette: Palette, rng: np.random.Generator) -> Piece:
     metal = palette.metal()
     cover = palette.fabric()
     cy = 0.32
-    parts = [cylinder(0.04, 0.06, [0, cy, 0.04], metal, 12), cylinder(0.022, 0.36, [0, cy, 0.08], metal, 10)]
+    parts = [
+        cylinder(0.04, 0.06, [0, cy, 0.04], metal, 12),
+        cylinder(0.022, 0.36, [0, cy, 0.08], metal, 10),
+    ]
     for k in range(5):
         spoke = box_between([0.0, -0.02, 0.05], [0.3, 0.02, 0.08], metal)
         rotation = rotation_z(2 * np.pi * k / 5 + 0.3)
@@ -345,13 +413,23 @@ def office_chair(palette: Palette, rng: np.random.Generator) -> Piece:
         parts.append(sphere(0.03, [end[0], cy + end[1], 0.03], metal, 8))
     seat_z = rng.uniform(0.44, 0.5)
     parts += [
-        box_between([-0.25, cy - 0.24, seat_z - 0.08], [0.25, cy + 0.24, seat_z], cover, _offset(rng)),
+        box_between(
+            [-0.25, cy - 0.24, seat_z - 0.08], [0.25, cy + 0.24, seat_z], cover, _offset(rng)
+        ),
         box_between([-0.03, 0.04, seat_z - 0.06], [0.03, 0.08, seat_z + 0.2], metal),
         box_between([-0.23, 0.0, seat_z + 0.15], [0.23, 0.07, seat_z + 0.6], cover, _offset(rng)),
     ]
     for px in (-0.27, 0.23):
-        parts.append(box_between([px, cy - 0.15, seat_z + 0.18], [px + 0.04, cy + 0.15, seat_z + 0.21], metal))
-        parts.append(box_between([px + 0.01, cy - 0.02, seat_z - 0.02], [px + 0.03, cy + 0.0, seat_z + 0.18], metal))
+        parts.append(
+            box_between(
+                [px, cy - 0.15, seat_z + 0.18], [px + 0.04, cy + 0.15, seat_z + 0.21], metal
+            )
+        )
+        parts.append(
+            box_between(
+                [px + 0.01, cy - 0.02, seat_z - 0.02], [px + 0.03, cy + 0.0, seat_z + 0.18], metal
+            )
+        )
     return _piece("office_chair", parts, Placement.FREE)
 
 
@@ -364,9 +442,19 @@ def filing_cabinet(palette: Palette, rng: np.random.Generator) -> Piece:
     step = (h - 0.04) / drawers
     for i in range(drawers):
         z0 = 0.02 + i * step
-        parts.append(box_between([-w / 2 + 0.01, d, z0 + 0.005], [w / 2 - 0.01, d + 0.015, z0 + step - 0.005], front))
+        parts.append(
+            box_between(
+                [-w / 2 + 0.01, d, z0 + 0.005], [w / 2 - 0.01, d + 0.015, z0 + step - 0.005], front
+            )
+        )
         parts.append(_handle(0.0, d + 0.015, z0 + step * 0.75, metal))
-        parts.append(box_between([-0.05, d + 0.015, z0 + step * 0.45], [0.05, d + 0.017, z0 + step * 0.55], palette.plaster()))
+        parts.append(
+            box_between(
+                [-0.05, d + 0.015, z0 + step * 0.45],
+                [0.05, d + 0.017, z0 + step * 0.55],
+                palette.plaster(),
+            )
+        )
     if rng.random() < 0.6:
         parts.append(cylinder(0.1, 0.25, [0.0, d / 2, h], palette.ceramic(), 16, top_radius=0.12))
     return _piece("filing_cabinet", parts, Placement.WALL)
@@ -384,7 +472,12 @@ def bed(palette: Palette, rng: np.random.Generator) -> Piece:
         box_between([-w / 2 - 0.03, 0.55, 0.28], [-w / 2 - 0.02, length, 0.56], duvet),
         box_between([w / 2 + 0.02, 0.55, 0.28], [w / 2 + 0.03, length, 0.56], duvet),
         box_between([-w / 2 - 0.02, length, 0.28], [w / 2 + 0.02, length + 0.01, 0.56], duvet),
-        box_between([-w / 2 - 0.04, 0.0, 0.0], [w / 2 + 0.04, 0.06, rng.uniform(0.95, 1.2)], palette.wood() if rng.random() < 0.5 else palette.fabric(), _offset(rng)),
+        box_between(
+            [-w / 2 - 0.04, 0.0, 0.0],
+            [w / 2 + 0.04, 0.06, rng.uniform(0.95, 1.2)],
+            palette.wood() if rng.random() < 0.5 else palette.fabric(),
+            _offset(rng),
+        ),
     ]
     pillow = palette.fabric()
     for px in (-w / 4, w / 4):
@@ -398,7 +491,11 @@ def nightstand(palette: Palette, rng: np.random.Generator, wood: int | None = No
     w, d, h = rng.uniform(0.4, 0.5), 0.4, rng.uniform(0.5, 0.6)
     parts = [box_between([-w / 2, 0, 0.04], [w / 2, d, h], wood, _offset(rng))]
     parts += _legs(w / 2 - 0.03, 0.03, d - 0.03, 0.04, 0.03, metal, round_=True)
-    parts.append(box_between([-w / 2 + 0.02, d, h - 0.2], [w / 2 - 0.02, d + 0.015, h - 0.03], wood, _offset(rng)))
+    parts.append(
+        box_between(
+            [-w / 2 + 0.02, d, h - 0.2], [w / 2 - 0.02, d + 0.015, h - 0.03], wood, _offset(rng)
+        )
+    )
     parts.append(_handle(0.0, d + 0.015, h - 0.115, metal))
     parts.append(table_lamp(np.array([0.0, d / 2, h]), palette, rng))
     return _piece("nightstand", parts, Placement.WALL)
@@ -409,14 +506,26 @@ def wardrobe(palette: Palette, rng: np.random.Generator) -> Piece:
     wood = palette.wood()
     metal = palette.metal()
     parts = [box_between([-w / 2, 0, 0.06], [w / 2, d, h], wood, _offset(rng))]
-    parts.append(box_between([-w / 2 + 0.02, 0.02, 0.0], [w / 2 - 0.02, d - 0.02, 0.06], palette.wood(dark=True)))
+    parts.append(
+        box_between(
+            [-w / 2 + 0.02, 0.02, 0.0], [w / 2 - 0.02, d - 0.02, 0.06], palette.wood(dark=True)
+        )
+    )
     doors = 3 if w > 1.3 else 2
     door_w = (w - 0.02) / doors
     for i in range(doors):
         x0 = -w / 2 + 0.01 + i * door_w
-        parts.append(box_between([x0 + 0.003, d, 0.08], [x0 + door_w - 0.003, d + 0.02, h - 0.02], wood, _offset(rng)))
+        parts.append(
+            box_between(
+                [x0 + 0.003, d, 0.08], [x0 + door_w - 0.003, d + 0.02, h - 0.02], wood, _offset(rng)
+            )
+        )
         hx = x0 + (door_w - 0.05 if i % 2 == 0 else 0.05)
-        parts.append(box_between([hx - 0.01, d + 0.02, h / 2 - 0.15], [hx + 0.01, d + 0.04, h / 2 + 0.15], metal))
+        parts.append(
+            box_between(
+                [hx - 0.01, d + 0.02, h / 2 - 0.15], [hx + 0.01, d + 0.04, h / 2 + 0.15], metal
+            )
+        )
     return _piece("wardrobe", parts, Placement.WALL)
 
 
@@ -433,15 +542,44 @@ def dresser(palette: Palette, rng: np.random.Generator) -> Piece:
             x0 = 0.0 if c > 0 else -w / 2 + 0.02
             x1 = w / 2 - 0.02 if c > 0 else 0.0
             z0 = 0.07 + r * row_h
-            parts.append(box_between([x0 + 0.004, d, z0 + 0.004], [x1 - 0.004, d + 0.018, z0 + row_h - 0.004], wood, _offset(rng)))
+            parts.append(
+                box_between(
+                    [x0 + 0.004, d, z0 + 0.004],
+                    [x1 - 0.004, d + 0.018, z0 + row_h - 0.004],
+                    wood,
+                    _offset(rng),
+                )
+            )
             parts.append(sphere(0.018, [(x0 + x1) / 2, d + 0.03, z0 + row_h / 2], knob, 10))
-    parts.append(cylinder(0.07, rng.uniform(0.2, 0.35), [w / 2 - 0.2, d / 2, h], palette.ceramic(), 16, top_radius=0.05))
-    parts.append(box_between([-w / 2 + 0.15, 0.05, h], [-w / 2 + 0.4, 0.07, h + 0.3], palette.wood(dark=True)))
-    parts.append(box_between([-w / 2 + 0.17, 0.07, h + 0.02], [-w / 2 + 0.38, 0.075, h + 0.28], palette.artwork()))
+    parts.append(
+        cylinder(
+            0.07,
+            rng.uniform(0.2, 0.35),
+            [w / 2 - 0.2, d / 2, h],
+            palette.ceramic(),
+            16,
+            top_radius=0.05,
+        )
+    )
+    parts.append(
+        box_between(
+            [-w / 2 + 0.15, 0.05, h], [-w / 2 + 0.4, 0.07, h + 0.3], palette.wood(dark=True)
+        )
+    )
+    parts.append(
+        box_between(
+            [-w / 2 + 0.17, 0.07, h + 0.02], [-w / 2 + 0.38, 0.075, h + 0.28], palette.artwork()
+        )
+    )
     return _piece("dresser", parts, Placement.WALL)
 
 
-def rug(palette: Palette, rng: np.random.Generator, width: float | None = None, depth: float | None = None) -> Piece:
+def rug(
+    palette: Palette,
+    rng: np.random.Generator,
+    width: float | None = None,
+    depth: float | None = None,
+) -> Piece:
     w = rng.uniform(1.6, 2.4) if width is None else width
     d = rng.uniform(1.2, 1.8) if depth is None else depth
     parts = [box_between([-w / 2, 0, 0], [w / 2, d, 0.012], palette.rug(), _offset(rng))]

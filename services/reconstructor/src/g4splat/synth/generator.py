@@ -53,7 +53,9 @@ def scene_intrinsics(rng: np.random.Generator, config: SynthConfig) -> np.ndarra
     return K
 
 
-def generate_scene(kind: RoomKind | str, seed: int, config: SynthConfig | None = None) -> SynthScene:
+def generate_scene(
+    kind: RoomKind | str, seed: int, config: SynthConfig | None = None
+) -> SynthScene:
     """Build the scene of `kind` and `seed`: layout, lights, camera path and splits.
 
     Raises:
@@ -69,7 +71,9 @@ def generate_scene(kind: RoomKind | str, seed: int, config: SynthConfig | None =
     rng = np.random.default_rng(camera_seed)
     K = scene_intrinsics(rng, config)
     fov_x = 2.0 * np.arctan(config.width / (2.0 * K[0, 0]))
-    walkable = walkable_map(room.floor, layout.obstacles, config.wall_margin_m, config.furniture_margin_m)
+    walkable = walkable_map(
+        room.floor, layout.obstacles, config.wall_margin_m, config.furniture_margin_m
+    )
     furnishing = np.arange(layout.mesh.triangle_count) >= room.mesh.triangle_count
     for _ in range(config.path_attempts):
         plan = plan_path(walkable, config.views, rng, config, raycaster, fov_x, furnishing)

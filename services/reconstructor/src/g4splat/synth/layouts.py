@@ -17,6 +17,7 @@ from g4splat.synth.room import Room, build_room
 from g4splat.synth.textures import Material
 
 _WALL_GAP = 0.02
+_MAX_STANDOFF = 0.12
 _CLEARANCE = 0.05
 _LAYOUT_ATTEMPTS = 20
 
@@ -86,7 +87,9 @@ def _sofa_group(palette: Palette, rng: np.random.Generator) -> Group:
     sofa = fn.sofa(palette, rng)
     table = fn.coffee_table(palette, rng)
     gap = rng.uniform(0.35, 0.5)
-    rug = fn.rug(palette, rng, width=sofa.width + rng.uniform(-0.2, 0.3), depth=table.depth + 2 * gap + 0.3)
+    rug = fn.rug(
+        palette, rng, width=sofa.width + rng.uniform(-0.2, 0.3), depth=table.depth + 2 * gap + 0.3
+    )
     return Group(
         (
             Member(sofa),
@@ -213,7 +216,9 @@ def _member_world(member: Member, rotation: np.ndarray, translation: np.ndarray)
 def _group_extent(group: Group) -> np.ndarray:
     """[2, 3] bounds of a group in its own frame."""
     placed = [_member_world(m, np.eye(3), np.zeros(3)) for m in group.members]
-    return np.stack([np.min([p.bounds[0] for p in placed], 0), np.max([p.bounds[1] for p in placed], 0)])
+    return np.stack(
+        [np.min([p.bounds[0] for p in placed], 0), np.max([p.bounds[1] for p in placed], 0)]
+    )
 
 
 class _Planner:
@@ -238,7 +243,11 @@ class _Planner:
                 return False
         obstacles = [p.footprint for p in [*self.placed, *candidates] if p.obstacle]
         walkable = walkable_map(
-            self.room.floor, obstacles, self.config.wall_margin_m, self.config.furniture_margin_m, cell=0.1
+            self.room.floor,
+            obstacles,
+            self.config.wall_margin_m,
+            self.config.furniture_margin_m,
+            cell=0.1,
         )
         return (
             walkable.area >= self.config.min_walkable_area_m2
@@ -252,24 +261,33 @@ class _Planner:
         if not walls:
             return None
         weights = np.array([w.length for w in walls])
+        # The alcove's back wall is short; weighting it up gets alcoves furnished too.
         weights[-1] *= 3.0 if walls[-1] is self.room.alcove_back else 1.0
         wall: Wall = walls[int(self.rng.choice(len(walls), p=weights / weights.sum()))]
         s = self.rng.uniform(-extent[0, 0] + 0.05, wall.length - extent[1, 0] - 0.05)
-        return wall.frame(float(s), _WALL_GAP)
+        return wall.frame(float(s), _WALL_GAP + self.rng.uniform(0.0, _MAX_STANDOFF))
 
     def _free_pose(self, group: Group) -> tuple[np.ndarray, np.ndarray]:
         extent = _group_extent(group)
         centre = (extent[0] + extent[1]) / 2
-        yaw = self.rng.integers(4) * np.pi / 2 + self.rng.uniform(-0.12, 0.12)
-        rotation = rotation_z(float(yaw))
         target = self.rng.uniform([0.3, 0.3], [self.room.width - 0.3, self.room.depth - 0.3])
-        translation = np.array([target[0], target[1], 0.0]) - rotation @ np.array([centre[0], centre[1], 0.0])
+        middle = np.array([self.room.width / 2, self.room.depth / 2])
+        # Free pieces turn their front (local +y) roughly towards the middle of the room.
+        towards = np.arctan2(*(middle - target)[::-1]) - np.pi / 2
+        rotation = rotation_z(float(towards + self.rng.uniform(-0.4, 0.4)))
+        translation = np.array([target[0], target[1], 0.0]) - rotation @ np.array(
+            [centre[0], centre[1], 0.0]
+        )
         return rotation, translation
 
     def place(self, group: Group, tries: int = 40) -> int:
         """Try to place `group`; returns how many pieces it added (0 if none fit)."""
         for _ in range(tries):
-            pose = self._wall_pose(group) if group.placement == Placement.WALL else self._free_pose(group)
+            pose = (
+                self._wall_pose(group)
+                if group.placement == Placement.WALL
+                else self._free_pose(group)
+            )
             if pose is None:
                 return 0
             candidates = [_member_world(m, *pose) for m in group.members]
@@ -279,7 +297,13 @@ class _Planner:
         return 0
 
 
-def _wall_art(room: Room, placed: list[PlacedPiece], palette: Palette, rng: np.random.Generator, config: SynthConfig) -> list[MeshPart]:
+def _wall_art(
+    room: Room,
+    placed: list[PlacedPiece],
+    palette: Palette,
+    rng: np.random.Generator,
+    config: SynthConfig,
+) -> list[MeshPart]:
     count = int(rng.integers(config.wall_art_count[0], config.wall_art_count[1] + 1))
     parts: list[MeshPart] = []
     blocked = [p.bounds for p in placed]
@@ -298,11 +322,17 @@ def _wall_art(room: Room, placed: list[PlacedPiece], palette: Palette, rng: np.r
         if z + h / 2 > room.height - 0.15:
             continue
         rotation, translation = wall.frame(float(s))
-        frame = palette.wood(dark=bool(rng.random() < 0.5)) if rng.random() < 0.7 else palette.metal()
+        frame = (
+            palette.wood(dark=bool(rng.random() < 0.5)) if rng.random() < 0.7 else palette.metal()
+        )
         art = concatenate(
             [
                 box_between([-w / 2, 0.0, z - h / 2], [w / 2, 0.03, z + h / 2], frame),
-                box_between([-w / 2 + 0.04, 0.03, z - h / 2 + 0.04], [w / 2 - 0.04, 0.034, z + h / 2 - 0.04], palette.artwork()),
+                box_between(
+                    [-w / 2 + 0.04, 0.03, z - h / 2 + 0.04],
+                    [w / 2 - 0.04, 0.034, z + h / 2 - 0.04],
+                    palette.artwork(),
+                ),
             ]
         ).transformed(rotation, translation)
         low, high = art.vertices.min(axis=0), art.vertices.max(axis=0)
@@ -350,4 +380,6 @@ def build_layout(kind: RoomKind, rng: np.random.Generator, config: SynthConfig) 
         art = _wall_art(room, planner.placed, palette, rng, config)
         mesh = concatenate([room.mesh, *(p.mesh for p in planner.placed), *art])
         return Layout(RoomKind(kind), room, tuple(planner.placed), mesh, tuple(palette.materials))
-    raise RuntimeError(f"could not furnish a {kind} room with {low} pieces in {_LAYOUT_ATTEMPTS} attempts")
+    raise RuntimeError(
+        f"could not furnish a {kind} room with {low} pieces in {_LAYOUT_ATTEMPTS} attempts"
+    )

@@ -115,7 +115,9 @@ def grid_lines(
     period = np.asarray(period, dtype=coordinate.dtype)
     distance = np.abs(coordinate - period * np.round(coordinate / period))
     soft = np.maximum(footprint, 1e-4)
-    overlap = np.minimum(distance + soft / 2, width / 2) - np.maximum(distance - soft / 2, -width / 2)
+    overlap = np.minimum(distance + soft / 2, width / 2) - np.maximum(
+        distance - soft / 2, -width / 2
+    )
     edge = np.clip(overlap / soft, 0.0, 1.0)
     mean = np.minimum(width / period, 1.0)
     blend = band_weight(1.0 / period, footprint)

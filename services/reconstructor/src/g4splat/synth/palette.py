@@ -29,7 +29,10 @@ class Palette:
         self.materials.append(Material(kind, colors, float(scale), seed))  # type: ignore[arg-type]
         return len(self.materials) - 1
 
-    def _jitter(self, h: float, s: float, v: float, dh=0.03, ds=0.1, dv=0.1) -> RGB:
+    def _jitter(
+        self, h: float, s: float, v: float, dh: float = 0.03, ds: float = 0.1, dv: float = 0.1
+    ) -> RGB:
+        """An HSV colour drawn around (h, s, v), as sRGB."""
         r = self._rng
         return _hsv(h + r.uniform(-dh, dh), s + r.uniform(-ds, ds), v + r.uniform(-dv, dv))
 

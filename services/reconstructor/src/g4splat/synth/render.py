@@ -29,7 +29,9 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def _interpolate(weights: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """[N, C] barycentric blend of corners [N, 3, C] with weights [N, 3]."""
     return (
-        weights[:, 0:1] * corners[:, 0] + weights[:, 1:2] * corners[:, 1] + weights[:, 2:3] * corners[:, 2]
+        weights[:, 0:1] * corners[:, 0]
+        + weights[:, 1:2] * corners[:, 1]
+        + weights[:, 2:3] * corners[:, 2]
     )
 
 
@@ -153,7 +155,9 @@ class SceneRaycaster:
             normals=normals.reshape(camera.height, camera.width, 3),
         )
 
-    def irradiance(self, points: np.ndarray, geometric: np.ndarray, smooth: np.ndarray) -> np.ndarray:
+    def irradiance(
+        self, points: np.ndarray, geometric: np.ndarray, smooth: np.ndarray
+    ) -> np.ndarray:
         """[N, 3] light arriving at surface points.
 
         Args:

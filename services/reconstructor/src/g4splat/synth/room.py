@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,7 +92,9 @@ def vertical_quad(
     """A wall rectangle from floor point `start` [2] to `end` [2], z in [z0, z1], facing left
     of start -> end; surface coordinates (metres along the wall from `u0`, height)."""
     s, e = np.asarray(start, dtype=np.float64), np.asarray(end, dtype=np.float64)
-    part = quad([s[0], s[1], z0], [e[0] - s[0], e[1] - s[1], 0.0], [0.0, 0.0, z1 - z0], material, (u0, z0))
+    part = quad(
+        [s[0], s[1], z0], [e[0] - s[0], e[1] - s[1], 0.0], [0.0, 0.0, z1 - z0], material, (u0, z0)
+    )
     return flipped(part)
 
 
@@ -104,7 +107,7 @@ def wall_rectangles(
     """
     cuts = sorted({0.0, length, *(o[0] for o in openings), *(o[1] for o in openings)})
     rects = []
-    for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+    for a, b in itertools.pairwise(cuts):
         if b - a < 1e-9:
             continue
         mid = (a + b) / 2

@@ -103,13 +103,65 @@ class _Samples:
         return self.colors[:, 2]
 
 
+def _fade(pattern: np.ndarray, mean: float, weight: np.ndarray) -> np.ndarray:
+    """`pattern` where resolved (weight 1), its area average where not (weight 0)."""
+    return mean + weight * (pattern - mean)
+
+
+def _motif(x: np.ndarray, y: np.ndarray, jitter: np.ndarray, soft: np.ndarray) -> np.ndarray:
+    """Wallpaper motif coverage in a cell, x, y in [-0.5, 0.5): diamond ring, dot, petals."""
+    diamond = np.abs(np.abs(x) + np.abs(y) * 0.8 - (0.32 + 0.06 * jitter))
+    ring = np.clip((0.045 - diamond) / soft + 0.5, 0.0, 1.0)
+    dot = np.clip((0.09 + 0.05 * jitter - np.hypot(x, y)) / soft + 0.5, 0.0, 1.0)
+    petals = np.clip((0.06 - np.hypot(np.abs(x) - 0.5, y)) / soft + 0.5, 0.0, 1.0)
+    return np.maximum(np.maximum(ring, dot), petals)
+
+
+def _plaid(fu: np.ndarray, fv: np.ndarray, soft: np.ndarray) -> np.ndarray:
+    """Plaid coverage; fu, fv: distance to the middle of the period, in periods [0, 0.5]."""
+    band_u = np.clip((0.14 - fu) / soft + 0.5, 0.0, 1.0)
+    band_v = np.clip((0.14 - fv) / soft + 0.5, 0.0, 1.0)
+    thin = np.clip((0.02 - np.abs(fu - 0.3)) / soft + 0.5, 0.0, 1.0)
+    return np.clip(0.45 * band_u + 0.45 * band_v + 0.5 * thin, 0.0, 1.0)
+
+
+def _coverage_mean(shape: Callable[..., np.ndarray], *extra: float) -> float:
+    """Area average of a cell pattern, by sampling one cell finely."""
+    grid = (np.arange(512) + 0.5) / 512 - 0.5
+    x, y = np.meshgrid(grid, grid)
+    args = [np.full_like(x, e) for e in extra]
+    return float(shape(x, y, *args, np.full_like(x, 1e-3)).mean())
+
+
+_MOTIF_MEAN = _coverage_mean(_motif, 0.5)
+_PLAID_MEAN = _coverage_mean(lambda x, y, soft: _plaid(np.abs(x), np.abs(y), soft))
+
+
+def _veins(marble: np.ndarray) -> np.ndarray:
+    """Thin bright veins where fbm noise crosses its middle value."""
+    return smoothstep(0.82, 0.97, 1.0 - np.abs(2.0 * marble - 1.0))
+
+
+def _noise_mean(shape: Callable[[np.ndarray], np.ndarray]) -> float:
+    """Average of a function of resolved fbm noise, by sampling it widely."""
+    x, y = np.meshgrid(np.linspace(0.0, 97.0, 300), np.linspace(0.0, 89.0, 300))
+    noise = fbm(x.ravel(), y.ravel(), 1, np.full(x.size, 1e-4), 5)
+    return float(shape(noise).mean())
+
+
+# E[((1 + sin t) / 2)^3] = (1 + 3 E[sin^2 t]) / 8.
+_CUBED_SINE_MEAN = 0.3125
+_VEIN_MEAN = _noise_mean(_veins)
+
+
 def _grain(u: np.ndarray, v: np.ndarray, fp: np.ndarray, seed: np.ndarray) -> np.ndarray:
     """Wood grain in [0, 1]: warped lines running along u, long streaks, fine pores."""
     warp = fbm(u * 1.2, v * 5.0, seed, fp * 5.0, 3)
-    lines = 0.5 + 0.5 * np.sin(2 * np.pi * (v * 38.0 + 7.0 * warp))
-    lines = 0.5 + band_weight(38.0, fp) * (lines**3 - 0.5)
+    lines = (0.5 + 0.5 * np.sin(2 * np.pi * (v * 38.0 + 7.0 * warp))) ** 3
+    lines = _fade(lines, _CUBED_SINE_MEAN, band_weight(38.0, fp))
     streaks = fbm(u * 0.6, v * 28.0, seed + 11, fp * 28.0, 3)
-    return np.clip(0.45 * lines + 0.55 * streaks, 0.0, 1.0)
+    # Centred on 0.5 so that the contrast curve applied later keeps the mean as detail fades.
+    return np.clip(0.45 * (lines + 0.5 - _CUBED_SINE_MEAN) + 0.55 * streaks, 0.0, 1.0)
 
 
 def _wood(s: _Samples) -> np.ndarray:
@@ -124,7 +176,7 @@ def _planks(s: _Samples) -> np.ndarray:
     row = np.floor(s.v / width)
     along = s.u + hash2(row, 0, s.seed) * length
     column = np.floor(along / length)
-    tint = hash2(row, column, s.seed + 5)
+    tint = 0.5 + band_weight(1.0 / width, s.footprint) * (hash2(row, column, s.seed + 5) - 0.5)
     light = _mix(s.c1, s.c2, tint)
     dark = _mix(s.c0, s.c1, tint * 0.5)
     local_u = along - column * length + hash2(row, column, s.seed + 9) * 10.0
@@ -140,11 +192,11 @@ def _planks(s: _Samples) -> np.ndarray:
 def _tiles(s: _Samples) -> np.ndarray:
     size = s.scale
     iu, iv = np.floor(s.u / size), np.floor(s.v / size)
-    base = _mix(s.c0, s.c1, hash2(iu, iv, s.seed))
+    tint = 0.5 + band_weight(1.0 / size, s.footprint) * (hash2(iu, iv, s.seed) - 0.5)
+    base = _mix(s.c0, s.c1, tint)
     k = 2.5 / size
     m = fbm(s.u * k, s.v * k, s.seed + 7, s.footprint * k, 5)
-    ridge = 1.0 - np.abs(2.0 * m - 1.0)
-    veins = smoothstep(0.82, 0.97, ridge) * band_weight(k * 4, s.footprint)
+    veins = _fade(_veins(m), _VEIN_MEAN, band_weight(k * 4, s.footprint))
     col = _mix(base, s.c2, 0.75 * veins)
     col = col * (0.92 + 0.16 * fbm(s.u * 30, s.v * 30, s.seed + 1, s.footprint * 30, 2))[:, None]
     grout = np.maximum(
@@ -162,14 +214,10 @@ def _wallpaper(s: _Samples) -> np.ndarray:
     x = s.u / cell - column - 0.5
     y = shifted / cell - row - 0.5
     soft = np.maximum(s.footprint / cell, 1e-3)
-    jitter = hash2(column, row, s.seed)
-    diamond = np.abs(np.abs(x) + np.abs(y) * 0.8 - (0.32 + 0.06 * jitter))
-    ring = np.clip((0.045 - diamond) / soft + 0.5, 0.0, 1.0)
-    dot = np.clip((0.09 + 0.05 * jitter - np.hypot(x, y)) / soft + 0.5, 0.0, 1.0)
-    petals = np.clip((0.06 - np.hypot(np.abs(x) - 0.5, y)) / soft + 0.5, 0.0, 1.0)
-    motif = np.maximum(np.maximum(ring, dot), petals) * band_weight(6.0 / cell, s.footprint)
+    jitter = 0.5 + band_weight(1.0 / cell, s.footprint) * (hash2(column, row, s.seed) - 0.5)
+    motif = _fade(_motif(x, y, jitter, soft), _MOTIF_MEAN, band_weight(6.0 / cell, s.footprint))
     stripe = 0.5 + 0.5 * np.cos(2 * np.pi * s.u / cell * 4.0)
-    stripe = stripe * band_weight(4.0 / cell, s.footprint) * 0.25
+    stripe = 0.25 * _fade(stripe, 0.5, band_weight(4.0 / cell, s.footprint))
     base = _mix(s.c0, s.c2, stripe)
     col = _mix(base, s.c1 * (0.8 + 0.4 * jitter)[:, None], motif)
     paper = fbm(s.u * 1.5, s.v * 1.5, s.seed + 2, s.footprint * 1.5, 6)
@@ -181,11 +229,8 @@ def _fabric(s: _Samples) -> np.ndarray:
     soft = np.maximum(s.footprint / period, 1e-3)
     fu = np.abs((s.u / period) % 1.0 - 0.5)
     fv = np.abs((s.v / period) % 1.0 - 0.5)
-    band_u = np.clip((0.14 - fu) / soft + 0.5, 0.0, 1.0)
-    band_v = np.clip((0.14 - fv) / soft + 0.5, 0.0, 1.0)
-    thin = np.clip((0.02 - np.abs(fu - 0.3)) / soft + 0.5, 0.0, 1.0)
-    plaid = (0.45 * band_u + 0.45 * band_v + 0.5 * thin) * band_weight(4.0 / period, s.footprint)
-    col = _mix(s.c0, s.c1, np.clip(plaid, 0.0, 1.0))
+    plaid = _fade(_plaid(fu, fv, soft), _PLAID_MEAN, band_weight(4.0 / period, s.footprint))
+    col = _mix(s.c0, s.c1, plaid)
     weave = np.sin(2 * np.pi * s.u * 250) * np.sin(2 * np.pi * s.v * 250)
     weave = 1.0 + 0.12 * weave * band_weight(250.0, s.footprint)
     mottle = fbm(s.u * 5, s.v * 5, s.seed, s.footprint * 5, 5)
@@ -196,8 +241,9 @@ def _plaster(s: _Samples) -> np.ndarray:
     k = 1.0 / s.scale
     broad = fbm(s.u * k, s.v * k, s.seed, s.footprint * k, 7)
     stains = smoothstep(0.6, 0.85, fbm(s.u * 0.7, s.v * 0.7, s.seed + 3, s.footprint * 0.7, 4))
+    stipple = fbm(s.u * 60.0, s.v * 60.0, s.seed + 5, s.footprint * 60.0, 2)
     col = _mix(s.c0, s.c1, 0.5 * stains)
-    return col * (0.86 + 0.28 * broad)[:, None]
+    return col * (0.75 + 0.35 * broad + 0.15 * stipple)[:, None]
 
 
 def _brick(s: _Samples) -> np.ndarray:
@@ -205,7 +251,7 @@ def _brick(s: _Samples) -> np.ndarray:
     row = np.floor(s.v / course)
     along = s.u + 0.5 * length * (row % 2)
     column = np.floor(along / length)
-    tint = hash2(column, row, s.seed)
+    tint = 0.5 + band_weight(1.0 / course, s.footprint) * (hash2(column, row, s.seed) - 0.5)
     col = _mix(s.c0, s.c1, tint)
     rough = fbm(s.u * 40, s.v * 40, s.seed + 1, s.footprint * 40, 3)
     col = col * (0.8 + 0.4 * rough)[:, None]
@@ -226,7 +272,9 @@ def _foliage(s: _Samples) -> np.ndarray:
     k = 1.0 / s.scale
     leaves = fbm(s.u * k, s.v * k, s.seed, s.footprint * k, 4)
     col = _mix(s.c0, s.c1, smoothstep(0.3, 0.7, leaves))
-    veins = 1.0 - np.abs(2.0 * fbm(s.u * k * 2, s.v * k * 2, s.seed + 1, s.footprint * k * 2, 3) - 1.0)
+    veins = 1.0 - np.abs(
+        2.0 * fbm(s.u * k * 2, s.v * k * 2, s.seed + 1, s.footprint * k * 2, 3) - 1.0
+    )
     col = _mix(col, s.c2, 0.5 * smoothstep(0.85, 0.97, veins) * band_weight(k * 8, s.footprint))
     shade = fbm(s.u * k * 0.5, s.v * k * 0.5, s.seed + 2, s.footprint * k * 0.5, 2)
     return col * (0.7 + 0.6 * shade)[:, None]
@@ -244,6 +292,7 @@ def _artwork(s: _Samples) -> np.ndarray:
     cy = (s.v * k * 1.5) % 1.0 - 0.5
     soft = np.maximum(s.footprint * k * 1.5, 1e-3)
     disc = np.clip((0.25 * blob - np.hypot(cx, cy)) / soft + 0.5, 0.0, 1.0) * (blob > 0.6)
+    disc *= band_weight(k * 6.0, s.footprint)
     return _mix(col, 1.0 - col, 0.8 * disc)
 
 
@@ -258,7 +307,7 @@ def _book(s: _Samples) -> np.ndarray:
     letters = hash2(np.floor(s.u * 180), np.floor(s.v * 120), s.seed) > 0.55
     text = (title & letters).astype(np.float32) * band_weight(180.0, s.footprint)
     text = title * (0.35 + text * 0.65) * band_weight(3.0 / height, s.footprint)
-    col = _mix(s.c0, s.c1, bands)
+    col = _mix(s.c0, s.c1, bands * band_weight(10.0 / height, s.footprint))
     col = _mix(col, s.c2, text)
     return col * (0.85 + 0.3 * fbm(s.u * 20, s.v * 20, s.seed + 1, s.footprint * 20, 2))[:, None]
 

@@ -60,7 +60,9 @@ def require_empty_folder(path: Path) -> None:
 
 
 def _save_png(path: Path, rgb: np.ndarray) -> None:
-    atomic_write_with(path, lambda tmp: Image.fromarray(rgb).save(tmp, format="PNG", compress_level=3))
+    atomic_write_with(
+        path, lambda tmp: Image.fromarray(rgb).save(tmp, format="PNG", compress_level=3)
+    )
 
 
 def _save_npy(path: Path, array: np.ndarray) -> None:
@@ -85,7 +87,9 @@ def vertex_colours(scene: SynthScene) -> np.ndarray:
     table = scene.raycaster.table
     footprint = np.full(len(first), _MESH_COLOUR_FOOTPRINT_M)
     colours = np.zeros((len(mesh.vertices), 3), dtype=np.uint8)
-    colours[np.unique(corners)] = linear_to_srgb8(albedo(table, mesh.material[triangle], uv, footprint))
+    colours[np.unique(corners)] = linear_to_srgb8(
+        albedo(table, mesh.material[triangle], uv, footprint)
+    )
     return colours
 
 

@@ -1,0 +1,137 @@
+"""`g4splat bench ablation`: the paper's ablation rows on procedural rooms, side by side.
+
+Each method runs on each `kind:seed` room through `bench.recon`'s scene and result code (same
+scene folders, resumable runs); the JSON gives per method the per-scene figures, their means,
+the number of fitted planes and the time per stage, and a table in the layout of G4Splat's
+ablation table (Table 3: rows are the components, columns the geometry and rendering metrics)
+goes to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from g4splat_shared.enums import Method, Preset
+
+from g4splat.bench._output import emit
+from g4splat.bench.recon import DEFAULT_SCENES, ensure_scene, mean_of, parse_scenes, scene_result
+from g4splat.errors import UserError
+
+DEFAULT_METHODS = "2dgs,matcha,pm"
+
+ROW_LABELS = {
+    Method.TWO_DGS: "2DGS (no prior)",
+    Method.MATCHA: "none (MAtCha)",
+    Method.GP: "GP",
+    Method.PM: "PM",
+    Method.PM_GP: "PM + GP",
+    Method.G4SPLAT: "PM + GP + PP",
+}
+"""Row names of the paper's ablation table; MAtCha is its row without any G4Splat component."""
+
+TABLE_COLUMNS = (
+    ("CD cm", "reference.chamfer_cm", 2),
+    ("F-score", "reference.fscore_pct", 1),
+    ("NC", "reference.normal_consistency", 3),
+    ("PSNR", "psnr_db", 2),
+    ("SSIM", "ssim", 3),
+    ("AbsRel", "depth_abs_rel", 3),
+    ("planes", "planes", 0),
+    ("time s", "total_seconds", 0),
+)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("ablation", help="the paper's ablation rows on procedural rooms")
+    parser.add_argument("--methods", default=DEFAULT_METHODS, help=f"comma-separated methods (default {DEFAULT_METHODS})")
+    parser.add_argument("--scenes", default=DEFAULT_SCENES, help=f"kind:seed list (default {DEFAULT_SCENES})")
+    parser.add_argument("--preset", choices=[p.value for p in Preset], default=Preset.CPU.value)
+    parser.add_argument("--views", type=int, help="training views (default: the scene's split.json, 5)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the reconstructions (default 0)")
+    parser.add_argument("--inpainter", help="inpainting backend of the methods that inpaint")
+    parser.add_argument("--work", type=Path, default=Path("out/bench_recon"), help="scenes and runs folder")
+    parser.set_defaults(func=run)
+
+
+def parse_methods(text: str) -> list[Method]:
+    """'2dgs,pm' -> [Method.TWO_DGS, Method.PM], refusing unknown names."""
+    methods = []
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        try:
+            methods.append(Method(item))
+        except ValueError:
+            names = ", ".join(m.value for m in Method)
+            raise UserError(f"unknown method {item!r}; choose from {names}", code="bad_methods") from None
+    if not methods:
+        raise UserError("--methods lists no method", code="bad_methods")
+    return methods
+
+
+def plane_count(out_dir: Path) -> int | None:
+    """Fitted global planes in OUT/planes.json, None for methods without planes."""
+    path = out_dir / "planes.json"
+    if not path.exists():
+        return None
+    return len(json.loads(path.read_text())["planes"])
+
+
+def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
+    """A fixed-width table: one row per method (its means), the columns of TABLE_COLUMNS."""
+    header = f"{'method':<18}" + "".join(f"{name:>10}" for name, _, _ in TABLE_COLUMNS)
+    lines = [header, "-" * len(header)]
+    for label, mean in rows:
+        cells = []
+        for _, key, digits in TABLE_COLUMNS:
+            value = mean.get(key)
+            cells.append(f"{value:>10.{digits}f}" if isinstance(value, int | float) else f"{'-':>10}")
+        lines.append(f"{label:<18}" + "".join(cells))
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from g4splat_shared.enums import InpainterBackend
+
+    from g4splat.pipeline.cli_progress import TqdmProgress
+    from g4splat.pipeline.methods import INPAINTING_METHODS, stages_for
+    from g4splat.pipeline.reconstruct import run_reconstruction
+
+    methods = parse_methods(args.methods)
+    scenes = parse_scenes(args.scenes)
+    for method in methods:
+        stages_for(method)  # refuse a method that is not available before running anything
+    preset = Preset(args.preset)
+    inpainter = InpainterBackend(args.inpainter) if args.inpainter else None
+    by_method: dict[str, Any] = {}
+    for method in methods:
+        results = []
+        for kind, seed in scenes:
+            label = f"{kind}:{seed}"
+            print(f"bench ablation: {method.value} on {label}", file=sys.stderr, flush=True)
+            start = time.perf_counter()
+            scene = ensure_scene(args.work / "scenes" / f"{kind}-{seed}", kind, seed)
+            scene_seconds = time.perf_counter() - start
+            views = f"-v{args.views}" if args.views else ""
+            out = args.work / "runs" / f"{kind}-{seed}-{method.value}-{preset.value}{views}-s{args.seed}"
+            manifest = run_reconstruction(
+                scene,
+                out,
+                method=method,
+                preset=preset,
+                seed=args.seed,
+                views=args.views,
+                inpainter=inpainter if method in INPAINTING_METHODS else None,
+                progress=TqdmProgress(),
+            )
+            result = {"scene": label, "out": str(out), "scene_seconds": scene_seconds, **scene_result(out, manifest)}
+            result["planes"] = plane_count(out)
+            results.append(result)
+        mean = mean_of([{k: v for k, v in r.items() if k not in ("scene", "out")} for r in results])
+        by_method[method.value] = {"label": ROW_LABELS[method], "mean": mean, "scenes": results}
+    print(format_table([(v["label"], v["mean"]) for v in by_method.values()]), file=sys.stderr, flush=True)
+    emit("ablation", by_method, preset=preset.value, views=args.views or 5, scenes=[f"{k}:{s}" for k, s in scenes])
+    return 0

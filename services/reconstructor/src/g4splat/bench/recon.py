@@ -1,0 +1,126 @@
+"""`g4splat bench recon`: reconstruct procedural rooms and report their metrics and timings.
+
+For each `kind:seed` scene: generate it under `WORK/scenes/` (once), run the method under
+`WORK/runs/` (resumable, so an interrupted benchmark continues), then read `metrics.json` and
+the manifest. Prints one JSON document: per scene chamfer distance, F-score and normal
+consistency (both mesh protocols), PSNR, SSIM, depth AbsRel, wall time per stage; and their means.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from g4splat_shared.enums import Method, Preset
+
+from g4splat.bench._output import emit
+from g4splat.errors import UserError
+
+DEFAULT_SCENES = "living:1,office:2,bedroom:3"
+MESH_KEYS = ("chamfer_cm", "fscore_pct", "normal_consistency")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("recon", help="reconstruct procedural rooms; metrics and stage timings")
+    parser.add_argument("--method", default=Method.TWO_DGS.value, help="pipeline (default 2dgs)")
+    parser.add_argument("--scenes", default=DEFAULT_SCENES, help=f"kind:seed list (default {DEFAULT_SCENES})")
+    parser.add_argument("--preset", choices=[p.value for p in Preset], default=Preset.CPU.value)
+    parser.add_argument("--views", type=int, help="training views (default: the scene's split.json, 5)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the reconstruction (default 0)")
+    parser.add_argument("--work", type=Path, default=Path("out/bench_recon"), help="scenes and runs folder")
+    parser.set_defaults(func=run)
+
+
+def parse_scenes(text: str) -> list[tuple[str, int]]:
+    """'living:1,office:2' -> [('living', 1), ('office', 2)]."""
+    from g4splat.synth.config import RoomKind
+
+    scenes = []
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        kind, sep, seed = item.partition(":")
+        if not sep or not seed.lstrip("-").isdigit():
+            raise UserError(f"--scenes expects kind:seed items, got {item!r}", code="bad_scenes")
+        try:
+            RoomKind(kind)
+        except ValueError:
+            kinds = ", ".join(k.value for k in RoomKind)
+            raise UserError(f"unknown room kind {kind!r}; choose from {kinds}", code="bad_scenes") from None
+        scenes.append((kind, int(seed)))
+    if not scenes:
+        raise UserError("--scenes lists no scene", code="bad_scenes")
+    return scenes
+
+
+def ensure_scene(root: Path, kind: str, seed: int) -> Path:
+    """The scene folder at `root`, generated when it is not complete yet."""
+    import shutil
+
+    from g4splat.synth.generator import generate_scene
+    from g4splat.synth.writer import write_scene
+
+    if (root / "scene.json").exists():
+        return root
+    if root.exists():
+        shutil.rmtree(root)
+    write_scene(root, generate_scene(kind, seed))
+    return root
+
+
+def scene_result(out_dir: Path, manifest: Any) -> dict[str, Any]:
+    """The figures of one finished run: metrics.json and the manifest's stage timings."""
+    metrics = json.loads((out_dir / "metrics.json").read_text()) if (out_dir / "metrics.json").exists() else {}
+    result: dict[str, Any] = {}
+    for protocol, mesh in (metrics.get("mesh") or {}).items():
+        for key in MESH_KEYS:
+            result[f"{protocol}.{key}"] = (mesh or {}).get(key)
+    rendering = (metrics.get("rendering") or {}).get("mean") or {}
+    depth = (metrics.get("depth") or {}).get("mean") or {}
+    result["psnr_db"] = rendering.get("psnr_db")
+    result["ssim"] = rendering.get("ssim")
+    result["depth_abs_rel"] = depth.get("abs_rel")
+    result["stage_seconds"] = {s.name: s.seconds for s in manifest.stages}
+    result["total_seconds"] = sum(s.seconds or 0.0 for s in manifest.stages)
+    return result
+
+
+def mean_of(results: list[dict[str, Any]]) -> dict[str, float | None]:
+    keys = [k for k, v in results[0].items() if not isinstance(v, dict)]
+    out: dict[str, float | None] = {}
+    for key in keys:
+        values = [r[key] for r in results if isinstance(r.get(key), int | float)]
+        out[key] = sum(values) / len(values) if values else None
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from g4splat.pipeline.cli_progress import TqdmProgress
+    from g4splat.pipeline.reconstruct import run_reconstruction
+
+    scenes = parse_scenes(args.scenes)
+    method, preset = Method(args.method), Preset(args.preset)
+    results = []
+    for kind, seed in scenes:
+        label = f"{kind}:{seed}"
+        print(f"bench recon: {label}", file=sys.stderr, flush=True)
+        start = time.perf_counter()
+        scene = ensure_scene(args.work / "scenes" / f"{kind}-{seed}", kind, seed)
+        scene_seconds = time.perf_counter() - start
+        views = f"-v{args.views}" if args.views else ""
+        out = args.work / "runs" / f"{kind}-{seed}-{method.value}-{preset.value}{views}-s{args.seed}"
+        manifest = run_reconstruction(
+            scene, out, method=method, preset=preset, seed=args.seed, views=args.views, progress=TqdmProgress()
+        )
+        results.append({"scene": label, "out": str(out), "scene_seconds": scene_seconds, **scene_result(out, manifest)})
+    emit(
+        "recon",
+        results,
+        method=method.value,
+        preset=preset.value,
+        views=args.views or 5,
+        mean=mean_of([{k: v for k, v in r.items() if k not in ("scene", "out")} for r in results]),
+    )
+    return 0

@@ -1,0 +1,158 @@
+"""The chart alignment losses of MAtCha (Guédon et al., CVPR 2025, Sec. 3.2 and its code).
+
+All charts share one image size: depths are [N, H, W], cameras K [N, 3, 3] and world-to-camera
+[N, 4, 4] in the optimisation frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from g4splat.depth_init.projection import backproject, inside_image, project, sample_map
+from g4splat.train.losses import mean_curvature, normals_from_depth, unproject_depth
+
+
+@dataclass(frozen=True)
+class ChartPoints:
+    """The sparse points one chart sees: uv [M, 2] pixels and depth [M] z-depth (M may be 0)."""
+
+    uv: Tensor
+    depth: Tensor
+
+
+@dataclass(frozen=True)
+class ChartStructure:
+    """Normals [N, H, W, 3] (camera frame, facing the camera), their validity [N, H, W], and the
+    curvature k1 + k2 times the pixel footprint z / f [N, H, W] (dimensionless) with its validity."""
+
+    normals: Tensor
+    normals_valid: Tensor
+    curvature: Tensor
+    curvature_valid: Tensor
+
+
+def sparse_fit_loss(
+    depth: Tensor,
+    confidence: Tensor,
+    points: Sequence[ChartPoints],
+    confidence_weighting: float,
+) -> Tensor:
+    """Fit of the charts to the sparse points, weighted by the learnable confidence.
+
+    Per point, with d and C the chart's depth and confidence sampled (bilinearly) where the point
+    projects and z its depth: C |d - z| - confidence_weighting x log C, averaged over all points
+    of all charts. Minimising over C alone gives C = confidence_weighting / |d - z| (clamped at
+    C >= 1): points a chart cannot reach without breaking its shape get a low weight.
+
+    Args:
+        depth: [N, H, W]; confidence: [N, H, W] >= 1.
+        points: per chart its points.
+        confidence_weighting: the -log C weight (MAtCha: 0.2).
+    Returns:
+        scalar; 0 (with a graph) when no chart sees a point.
+    """
+    terms = []
+    for i, pts in enumerate(points):
+        if len(pts.depth) == 0:
+            continue
+        d = sample_map(depth[i], pts.uv)
+        c = sample_map(confidence[i], pts.uv)
+        terms.append(c * (d - pts.depth).abs() - confidence_weighting * torch.log(c))
+    if not terms:
+        return depth.sum() * 0.0
+    return torch.cat(terms).mean()
+
+
+def chart_structure(depth: Tensor, K: Tensor) -> ChartStructure:
+    """Normals and footprint-scaled curvature of each chart (see `ChartStructure`).
+
+    Args:
+        depth: [N, H, W] > 0; K: [N, 3, 3].
+    """
+    normals, normals_ok, curvature, curvature_ok = [], [], [], []
+    for i in range(depth.shape[0]):
+        valid = torch.isfinite(depth[i]) & (depth[i] > 0)
+        n, n_ok = normals_from_depth(depth[i], K[i], valid)
+        points = unproject_depth(torch.where(valid, depth[i], torch.ones_like(depth[i])), K[i])
+        k, k_ok = mean_curvature(n, points, n_ok)
+        focal = torch.sqrt(K[i, 0, 0] * K[i, 1, 1]).to(depth)
+        normals.append(n)
+        normals_ok.append(n_ok)
+        curvature.append(k * depth[i] / focal)
+        curvature_ok.append(k_ok)
+    return ChartStructure(torch.stack(normals), torch.stack(normals_ok), torch.stack(curvature), torch.stack(curvature_ok))
+
+
+def normal_structure_loss(current: ChartStructure, initial: ChartStructure) -> Tensor:
+    """Mean of 1 - n . n0 over pixels where both normals are defined (MAtCha's normal term)."""
+    ok = current.normals_valid & initial.normals_valid
+    cosine = (current.normals * initial.normals).sum(dim=-1)
+    return torch.where(ok, 1.0 - cosine, torch.zeros_like(cosine)).sum() / ok.sum().clamp(min=1)
+
+
+def curvature_structure_loss(current: ChartStructure, initial: ChartStructure) -> Tensor:
+    """Mean of |k - k0| over pixels where both are defined (MAtCha's curvature term).
+
+    Both curvatures are footprint-scaled (change of normal per pixel), as MAtCha's pixel-space
+    normal Laplacian is, so the term does not depend on the scene's scale.
+    """
+    ok = current.curvature_valid & initial.curvature_valid
+    diff = (current.curvature - initial.curvature).abs()
+    return torch.where(ok, diff, torch.zeros_like(diff)).sum() / ok.sum().clamp(min=1)
+
+
+def cross_chart_depth_errors(depth: Tensor, K: Tensor, world_to_camera: Tensor) -> tuple[Tensor, Tensor]:
+    """Disagreement between every pair of charts.
+
+    For chart i's pixel p lifted to X_ip and every chart j: e[j, i, p] = |z_j(X_ip) - D_j(pi_j(X_ip))|,
+    the gap along j's ray between the point and chart j's surface there (bilinear sample).
+
+    Args:
+        depth: [N, H, W]; K: [N, 3, 3]; world_to_camera: [N, 4, 4].
+    Returns:
+        errors [N (target j), N (source i), H, W] (0 where not seen) and seen [N, N, H, W] bool:
+        X_ip in front of j and inside its image.
+    """
+    n, h, w = depth.shape
+    points = backproject(depth, K, world_to_camera)  # [N, H, W, 3]
+    errors, seen = [], []
+    for j in range(n):
+        uv, z = project(points, K[j], world_to_camera[j])
+        inside = (z > 1e-6) & inside_image(uv, h, w)
+        sampled = sample_map(depth[j], uv)
+        error = (z - sampled).abs()
+        errors.append(torch.where(inside, error, torch.zeros_like(error)))
+        seen.append(inside)
+    return torch.stack(errors), torch.stack(seen)
+
+
+def initial_matches(depth: Tensor, K: Tensor, world_to_camera: Tensor, threshold: float) -> Tensor:
+    """[N, N, H, W] bool: pixels of chart i that chart j sees within `threshold` of its surface.
+
+    MAtCha's `Matcher3D.match` on the initial charts; the pairs stay fixed during the alignment.
+    The diagonal (a chart with itself) is all True and contributes nothing.
+    """
+    with torch.no_grad():
+        errors, seen = cross_chart_depth_errors(depth, K, world_to_camera)
+        return seen & (errors < threshold)
+
+
+def alignment_loss(depth: Tensor, K: Tensor, world_to_camera: Tensor, matches: Tensor) -> Tensor:
+    """Mutual alignment of overlapping charts: the depth gaps of the matched pixels.
+
+    As in MAtCha's code the mean runs over all N x N x H x W entries (unmatched ones count as
+    0), so the weight of the term is the paper's whatever the overlap.
+
+    Args:
+        depth: [N, H, W]; K: [N, 3, 3]; world_to_camera: [N, 4, 4].
+        matches: [N, N, H, W] bool from `initial_matches`.
+    Returns:
+        scalar.
+    """
+    errors, seen = cross_chart_depth_errors(depth, K, world_to_camera)
+    keep = matches & seen
+    return torch.where(keep, errors, torch.zeros_like(errors)).mean()

@@ -1,0 +1,153 @@
+"""Random surfel scenes for the rasterizer tests, kept clear of the compositor's thresholds.
+
+Every comparison between two implementations (or with finite differences) is only meaningful
+away from the places where the output jumps: alpha at alpha_min, the low-pass switch, the
+early stop and the median level. `clear_random_scene` redraws until no pair is within a
+relative margin of any of them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import torch
+from torch import Tensor
+
+from g4splat.render import RasterConfig
+from g4splat.render.projection import project_surfels
+from g4splat.render.torch_backend import enumerate_pairs, evaluate_pairs
+
+
+@dataclass(frozen=True)
+class Scene:
+    means: Tensor
+    quats: Tensor
+    scales: Tensor
+    opacities: Tensor
+    colors: Tensor  # [N, 3] or [N, K, 3]
+    features: Tensor | None
+    background: Tensor | None
+    sh_degree: int | None
+    world_to_camera: Tensor
+    K: Tensor
+    width: int
+    height: int
+
+    def inputs(self) -> list[Tensor]:
+        """The differentiable inputs, in rasterize_surfels order."""
+        out = [self.means, self.quats, self.scales, self.opacities, self.colors]
+        return out + ([self.features] if self.features is not None else [])
+
+    def with_inputs(self, tensors: list[Tensor]) -> Scene:
+        names = ["means", "quats", "scales", "opacities", "colors", "features"]
+        return replace(self, **dict(zip(names, tensors, strict=False)))
+
+    def to(self, dtype: torch.dtype) -> Scene:
+        def cast(t: Tensor | None) -> Tensor | None:
+            return None if t is None else t.to(dtype)
+
+        return replace(
+            self,
+            means=cast(self.means),
+            quats=cast(self.quats),
+            scales=cast(self.scales),
+            opacities=cast(self.opacities),
+            colors=cast(self.colors),
+            features=cast(self.features),
+            background=cast(self.background),
+            world_to_camera=cast(self.world_to_camera),
+            K=cast(self.K),
+        )
+
+
+def random_rotation(gen: torch.Generator, angle_max: float) -> Tensor:
+    axis = torch.randn(3, generator=gen, dtype=torch.float64)
+    axis = axis / axis.norm()
+    angle = (torch.rand(1, generator=gen, dtype=torch.float64) * 2 - 1) * angle_max
+    skew = torch.tensor(
+        [[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]], dtype=torch.float64
+    )
+    return torch.eye(3, dtype=torch.float64) + torch.sin(angle) * skew + (1 - torch.cos(angle)) * skew @ skew
+
+
+def random_scene(
+    seed: int,
+    n: int,
+    width: int,
+    height: int,
+    *,
+    sh_degree: int | None = None,
+    n_features: int = 0,
+    background: bool = False,
+    size_px: tuple[float, float] = (1.5, 6.0),
+) -> Scene:
+    """Surfels in front of a randomly posed camera, each a few pixels wide (float64)."""
+    gen = torch.Generator().manual_seed(seed)
+    f64 = torch.float64
+
+    def rand(*shape: int) -> Tensor:
+        return torch.rand(*shape, generator=gen, dtype=f64)
+
+    focal = 0.9 * width
+    K = torch.tensor([[focal, 0.0, (width - 1) / 2], [0.0, focal * 1.02, (height - 1) / 2], [0.0, 0.0, 1.0]], dtype=f64)
+    z = 2.0 + 2.0 * rand(n)
+    px = rand(n) * (width + 8) - 4
+    py = rand(n) * (height + 8) - 4
+    cam_points = torch.stack([(px - K[0, 2]) / K[0, 0] * z, (py - K[1, 2]) / K[1, 1] * z, z], dim=-1)
+    R = random_rotation(gen, 0.5)
+    t = torch.randn(3, generator=gen, dtype=f64) * 0.3
+    w2c = torch.eye(4, dtype=f64)
+    w2c[:3, :3], w2c[:3, 3] = R, t
+    means = (cam_points - t) @ R  # world points: R^T (X_c - t)
+    pixels = size_px[0] + (size_px[1] - size_px[0]) * rand(n, 2)
+    scales = pixels * z[:, None] / focal
+    quats = torch.randn(n, 4, generator=gen, dtype=f64)
+    opacities = 0.1 + 0.85 * rand(n)
+    if sh_degree is None:
+        colors = 0.05 + 0.9 * rand(n, 3)
+    else:
+        colors = torch.randn(n, (sh_degree + 1) ** 2, 3, generator=gen, dtype=f64) * 0.3
+    features = (rand(n, n_features) * 2 - 1) if n_features else None
+    bg = (0.1 + 0.8 * rand(3)) if background else None
+    return Scene(means, quats, scales, opacities, colors, features, bg, sh_degree, w2c, K, width, height)
+
+
+def threshold_margins(scene: Scene, config: RasterConfig, near: float = 0.01) -> dict[str, float]:
+    """Smallest relative distance of any pair to each discontinuity of the compositor."""
+    s = scene.to(torch.float64)
+    with torch.no_grad():
+        proj = project_surfels(
+            s.means, s.quats, s.scales, s.opacities, s.world_to_camera, s.K, s.width, s.height,
+            near=near, far=1e10, alpha_min=config.alpha_min, lowpass_radius_px=config.lowpass_radius_px,
+        )  # fmt: skip
+        pairs = enumerate_pairs(proj.rects, proj.depths, s.width, s.height, torch.float64)
+        terms = evaluate_pairs(pairs, proj.means2d, proj.transforms, s.opacities, config, near)
+    if terms.hit.numel() == 0:
+        return {}
+
+    def rel(values: Tensor, level: float) -> float:
+        return float(((values - level).abs() / level).min()) if values.numel() else math.inf
+
+    hit = terms.hit & terms.alive
+    rho_gap = (terms.rho_3d - terms.rho_2d).abs() / (terms.rho_3d + terms.rho_2d).clamp_min(1e-12)
+    near_rho = torch.minimum(terms.rho_3d, terms.rho_2d) < 40.0
+    return {
+        "alpha_min": rel(terms.raw_alpha, config.alpha_min),
+        "alpha_max": rel(terms.raw_alpha, config.alpha_max),
+        "low_pass_switch": float(rho_gap[near_rho].min()) if bool(near_rho.any()) else math.inf,
+        "early_stop": rel(terms.transmittance_after[terms.hit], config.transmittance_min),
+        "median_before": rel(terms.transmittance[hit], config.median_transmittance),
+        "median_after": rel(terms.transmittance_after[hit], config.median_transmittance),
+    }
+
+
+def clear_random_scene(seed: int, *args, margin: float = 1e-4, config: RasterConfig | None = None, **kwargs) -> Scene:
+    """`random_scene`, redrawn from derived seeds until every threshold margin exceeds `margin`."""
+    config = config or RasterConfig()
+    for attempt in range(50):
+        scene = random_scene(seed + 7919 * attempt, *args, **kwargs)
+        margins = threshold_margins(scene, config)
+        if margins and min(margins.values()) > margin:
+            return scene
+    raise AssertionError(f"no scene clear of the thresholds after 50 draws from seed {seed}")
