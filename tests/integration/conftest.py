@@ -5,7 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import zipfile
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -32,7 +32,22 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
 
 
 @pytest.fixture(scope="session")
-def scene_zip(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def native_rasterizer() -> None:
+    """Build the native CPU rasterizer before any worker needs it (a no-op when it is built)."""
+    cmd = [sys.executable, "-m", "g4splat.render.cpu_backend", "--build"]
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    except subprocess.TimeoutExpired:
+        raise RuntimeError(
+            "building the native rasterizer took over 600 s; a build killed half-way leaves a stale "
+            "'lock' file in its build folder (see g4splat.render.cpu_backend.extension_root)"
+        ) from None
+    if done.returncode != 0:
+        raise RuntimeError(f"`{' '.join(cmd)}` failed:\n{done.stderr[-2000:]}")
+
+
+@pytest.fixture(scope="session")
+def scene_zip(native_rasterizer: None, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A tiny procedural posed scene (images/, sparse/0, split.json), zipped as an upload."""
     root = tmp_path_factory.mktemp("scene")
     scene = root / "scene"
@@ -49,5 +64,3 @@ def scene_zip(tmp_path_factory: pytest.TempPathFactory) -> Path:
                 zf.write(path, rel.as_posix())
     return archive
 
-
-StartService = Callable[..., ServiceProcesses]

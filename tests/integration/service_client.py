@@ -62,6 +62,7 @@ class EventFollower:
     api_url: str
     job_id: str
     events: list[tuple[str, dict]] = field(default_factory=list)
+    error: Exception | None = None
 
     def __post_init__(self) -> None:
         self._thread = threading.Thread(target=self._follow, daemon=True)
@@ -69,18 +70,22 @@ class EventFollower:
 
     def _follow(self) -> None:
         url = f"{self.api_url}/v1/jobs/{self.job_id}/events"
-        with httpx.stream("GET", url, timeout=httpx.Timeout(10, read=120)) as r:
-            kind = None
-            for line in r.iter_lines():
-                if line.startswith("event: "):
-                    kind = line.removeprefix("event: ")
-                elif line.startswith("data: ") and kind is not None:
-                    self.events.append((kind, json.loads(line.removeprefix("data: "))))
-                    kind = None
+        try:
+            with httpx.stream("GET", url, timeout=httpx.Timeout(10, read=120)) as r:
+                kind = None
+                for line in r.iter_lines():
+                    if line.startswith("event: "):
+                        kind = line.removeprefix("event: ")
+                    elif line.startswith("data: ") and kind is not None:
+                        self.events.append((kind, json.loads(line.removeprefix("data: "))))
+                        kind = None
+        except httpx.HTTPError as exc:
+            self.error = exc
 
     def join(self, timeout_s: float = 30) -> list[tuple[str, dict]]:
         self._thread.join(timeout_s)
         assert not self._thread.is_alive(), "the events stream did not end with the job"
+        assert self.error is None, f"the events stream broke: {self.error!r}"
         return self.events
 
     def stage_sequence(self) -> list[tuple[str, str]]:

@@ -35,8 +35,9 @@ TEST_SETTINGS = {
     "G4SPLAT_EVENTS_POLL_S": "0.2",
     "G4SPLAT_EVENTS_KEEPALIVE_S": "1",
     "HF_HUB_OFFLINE": "1",
-    "OMP_NUM_THREADS": "1",
 }
+# Not service settings: passed through from the test's environment.
+PASSED_THROUGH = ("G4SPLAT_EXTENSIONS_DIR",)
 
 
 def _command(name: str, pool: str | None = None) -> list[str]:
@@ -86,7 +87,7 @@ class ServiceProcesses:
         return f"http://127.0.0.1:{self.api_port}"
 
     def env(self) -> dict[str, str]:
-        env = {k: v for k, v in os.environ.items() if not k.startswith("G4SPLAT_")}
+        env = {k: v for k, v in os.environ.items() if not k.startswith("G4SPLAT_") or k in PASSED_THROUGH}
         env.update(TEST_SETTINGS)
         env.update(
             G4SPLAT_ARTIFACT_ROOT=str(self.store_root),

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 
 import numpy as np
 import pytest
@@ -16,7 +15,7 @@ from g4splat.export.ply import read_vertex_ply
 from g4splat.export.splats import attribute_names, read_splats_ply
 from g4splat.pipeline.manifest import Manifest
 
-STAGES = ["poses", "points", "train", "render_test", "mesh", "export", "eval"]
+STAGES = ["ingest", "poses", "points", "train", "render_test", "mesh", "export", "eval"]
 
 
 @pytest.fixture(scope="module")
@@ -112,10 +111,10 @@ def test_bad_inputs_exit_with_one_line(scene, tmp_path, capsys):
     code, err = run_and_capture(capsys, "--input", str(tmp_path / "nowhere"), "--out", str(tmp_path / "o1"))
     assert_one_line_error(code, err, "input not found")
 
-    unposed = tmp_path / "unposed"
-    shutil.copytree(scene / "images", unposed / "images")
-    code, err = run_and_capture(capsys, "--input", str(unposed), "--out", str(tmp_path / "o2"))
-    assert_one_line_error(code, err, "unposed input needs the SfM stage")
+    empty = tmp_path / "empty"
+    (empty / "images").mkdir(parents=True)
+    code, err = run_and_capture(capsys, "--input", str(empty), "--out", str(tmp_path / "o2"))
+    assert_one_line_error(code, err)
 
     code, err = run_and_capture(capsys, "--input", str(scene), "--out", str(tmp_path / "o3"), "--method", "nerf")
     assert_one_line_error(code, err, "unknown method", "2dgs")

@@ -61,7 +61,8 @@ def test_cancel_during_training_then_resume(scene, tmp_path):
 
 def test_methods_registry():
     assert available_methods() == [Method.TWO_DGS] and default_method() is Method.TWO_DGS
-    assert [s.name for s in stages_for("2dgs")] == ["poses", "points", "train", "render_test", "mesh", "export", "eval"]
+    names = [s.name for s in stages_for("2dgs")]
+    assert names == ["ingest", "poses", "points", "train", "render_test", "mesh", "export", "eval"]
     with pytest.raises(UserError, match="not available yet"):
         stages_for(Method.G4SPLAT)
     with pytest.raises(UserError, match="unknown method"):
@@ -76,11 +77,8 @@ def test_job_config_applies_views_and_overrides():
         job_config(Preset.TEST, overrides={"mesh": {"resolution": -1}})
 
 
-def test_input_errors(tmp_path):
+def test_missing_input_is_a_user_error(tmp_path):
     with pytest.raises(UserError, match="input not found") as err:
         run_reconstruction(tmp_path / "none", tmp_path / "out", method=Method.TWO_DGS, preset=Preset.TEST, seed=0)
     assert err.value.code == "input_missing"
-    video = tmp_path / "clip.mp4"
-    video.write_bytes(b"\0")
-    with pytest.raises(UserError, match="ingest stage"):
-        run_reconstruction(video, tmp_path / "out", method=Method.TWO_DGS, preset=Preset.TEST, seed=0)
+    assert not (tmp_path / "out").exists()

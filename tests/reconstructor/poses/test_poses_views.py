@@ -123,12 +123,6 @@ def test_views_n_without_any_split_holds_out_the_rest(small_scene, tmp_path):
     assert not {v.name for v in views.train} & {v.name for v in views.test}
 
 
-def test_unposed_and_unreadable_scenes_are_user_errors(small_scene, tmp_path):
-    scene = tmp_path / "scene"
-    shutil.copytree(small_scene, scene)
-    shutil.rmtree(scene / "sparse")
-    with pytest.raises(UserError, match="unposed input needs the SfM stage") as err:
-        run_poses(scene, tmp_path / "out")
-    assert err.value.code == "unposed"
+def test_an_unreadable_scene_is_a_user_error(tmp_path):
     with pytest.raises(UserError, match="cannot read scene"):
-        run_poses(tmp_path / "missing", tmp_path / "out2")
+        run_poses(tmp_path / "missing", tmp_path / "out")

@@ -90,3 +90,14 @@ def test_concatenate_offsets_vertex_indices():
     second = both.vertices[both.triangles[a.triangle_count :]]
     assert second[..., 0].min() == pytest.approx(4.5)
     assert list(both.material) == [0] * a.triangle_count + [1] * b.triangle_count
+
+
+def test_long_thin_quads_are_cut_into_stout_pieces():
+    part = quad([0.0, 0.0, 0.0], [6.0, 0.0, 0.0], [0.0, 0.015, 0.0], material=0)
+    tri = part.vertices[part.triangles]
+    edges = np.linalg.norm(np.roll(tri, -1, axis=1) - tri, axis=2)
+    assert edges.max(axis=1).max() / 0.015 < 12.0
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    assert area.sum() == pytest.approx(6.0 * 0.015)
+    assert np.all(part.face_normals() == pytest.approx(np.tile([0.0, 0.0, 1.0], (len(tri), 1))))
+    assert part.corner_uv[..., 0] == pytest.approx(tri[..., 0])

@@ -75,6 +75,14 @@ def test_intrinsics_are_realistic(scene_root):
     assert camera.fx == pytest.approx(camera.fy)
 
 
+def test_ground_truth_mesh_is_coloured_like_the_textures(gt_mesh):
+    mesh, _ = gt_mesh
+    assert mesh.has_vertex_colors() and len(mesh.triangles) > 3000
+    colours = np.asarray(mesh.vertex_colors)
+    assert colours.std(axis=0).min() > 0.05
+    assert len(np.unique(np.round(colours * 255), axis=0)) > 200
+
+
 def test_depth_lies_on_the_ground_truth_mesh(scene_root, gt_mesh):
     scene = load_scene(scene_root)
     _, raycasting = gt_mesh
@@ -86,7 +94,7 @@ def test_depth_lies_on_the_ground_truth_mesh(scene_root, gt_mesh):
         query = o3d.core.Tensor(points.astype(np.float32))
         distance = raycasting.compute_distance(query).numpy()
         worst.append(distance.max())
-    assert max(worst) < 2e-3
+    assert max(worst) < 1e-4
 
 
 def test_normals_are_unit_face_the_camera_and_match_the_mesh(scene_root, gt_mesh):

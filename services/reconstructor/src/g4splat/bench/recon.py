@@ -72,7 +72,8 @@ def ensure_scene(root: Path, kind: str, seed: int) -> Path:
 
 def scene_result(out_dir: Path, manifest: Any) -> dict[str, Any]:
     """The figures of one finished run: metrics.json and the manifest's stage timings."""
-    metrics = json.loads((out_dir / "metrics.json").read_text()) if (out_dir / "metrics.json").exists() else {}
+    metrics_file = out_dir / "metrics.json"
+    metrics = json.loads(metrics_file.read_text()) if metrics_file.exists() else {}
     result: dict[str, Any] = {}
     for protocol, mesh in (metrics.get("mesh") or {}).items():
         for key in MESH_KEYS:
@@ -112,9 +113,17 @@ def run(args: argparse.Namespace) -> int:
         views = f"-v{args.views}" if args.views else ""
         out = args.work / "runs" / f"{kind}-{seed}-{method.value}-{preset.value}{views}-s{args.seed}"
         manifest = run_reconstruction(
-            scene, out, method=method, preset=preset, seed=args.seed, views=args.views, progress=TqdmProgress()
+            scene,
+            out,
+            method=method,
+            preset=preset,
+            seed=args.seed,
+            views=args.views,
+            progress=TqdmProgress(),
         )
-        results.append({"scene": label, "out": str(out), "scene_seconds": scene_seconds, **scene_result(out, manifest)})
+        results.append(
+            {"scene": label, "out": str(out), "scene_seconds": scene_seconds, **scene_result(out, manifest)}
+        )
     emit(
         "recon",
         results,

@@ -52,7 +52,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--views", type=int, metavar="N", help="number of training views")
     parser.add_argument(
-        "--inpainter", choices=[b.value for b in InpainterBackend], help="generative backend (methods that inpaint)"
+        "--inpainter",
+        choices=[b.value for b in InpainterBackend],
+        help="generative backend (methods that inpaint)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of every random stage (default 0)")
     parser.add_argument("--backend", choices=BACKENDS, help="rasterizer backend (default: the preset's)")
@@ -100,7 +102,10 @@ def run(args: argparse.Namespace) -> int:
 
         names = ", ".join(m.value for m in available_methods())
         raise UserError(f"unknown method {args.method!r}; available: {names}", code="unknown_method") from None
-    preset = Preset(args.preset) if args.preset else (Preset.PAPER if default_device() == "cuda" else Preset.CPU)
+    if args.preset:
+        preset = Preset(args.preset)
+    else:
+        preset = Preset.PAPER if default_device() == "cuda" else Preset.CPU
     overrides = parse_overrides(args.set)
     if args.backend is not None:
         if args.backend == "gsplat" and default_device() != "cuda":
@@ -118,7 +123,8 @@ def run(args: argparse.Namespace) -> int:
         overrides=overrides,
     )
     out: Path = args.out
-    print(f"g4splat run: {method.value} ({preset.value}) finished in {sum(s.seconds or 0.0 for s in manifest.stages):.1f} s")
+    seconds = sum(s.seconds or 0.0 for s in manifest.stages)
+    print(f"g4splat run: {method.value} ({preset.value}) finished in {seconds:.1f} s")
     for name in OUTPUTS:
         if (out / name).exists():
             print(f"  {out / name}")

@@ -15,6 +15,7 @@ from g4splat_shared.scene_io import Scene, read_rgb
 
 from g4splat.eval.evaluate import evaluate_output
 from g4splat.pipeline.context import JobContext
+from g4splat.poses.posed_scene import posed_scene_dir
 from g4splat.poses.stage import load_posed_scene
 from g4splat.poses.views import PosedView, PosedViews
 
@@ -49,7 +50,7 @@ class EvalStage:
     name = "eval"
 
     def run(self, ctx: JobContext) -> dict[str, Any]:
-        scene = load_posed_scene(ctx.scene_dir)
+        scene = load_posed_scene(posed_scene_dir(ctx))
         truth = JobGroundTruth(scene, PosedViews.load(ctx.out_dir).test)
         if not truth.has_any():
             return {"skipped": "the scene has neither a ground-truth mesh nor test views"}

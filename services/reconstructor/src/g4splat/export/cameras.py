@@ -18,7 +18,9 @@ from g4splat_shared.scene_io import SparsePoints, write_colmap_text, write_trans
 COLMAP_FILES = ("cameras.txt", "images.txt", "points3D.txt")
 
 
-def write_cameras(folder: str | os.PathLike[str], cameras: Sequence[Camera], points: SparsePoints | None = None) -> Path:
+def write_cameras(
+    folder: str | os.PathLike[str], cameras: Sequence[Camera], points: SparsePoints | None = None
+) -> Path:
     """Write the COLMAP text model and transforms.json of `cameras` into `folder`.
 
     The COLMAP files are written into a temporary folder beside `folder` and each moved into

@@ -109,7 +109,11 @@ def glb_bytes(mesh: TriangleMesh) -> bytes:
         "meshes": [
             {
                 "primitives": [
-                    {"attributes": {"POSITION": 0, "NORMAL": 1, "COLOR_0": 2}, "indices": 3, "mode": _TRIANGLES}
+                    {
+                        "attributes": {"POSITION": 0, "NORMAL": 1, "COLOR_0": 2},
+                        "indices": 3,
+                        "mode": _TRIANGLES,
+                    }
                 ]
             }
         ],

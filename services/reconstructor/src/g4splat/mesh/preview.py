@@ -52,7 +52,8 @@ def render_mesh_preview(
 
         scene = o3d.t.geometry.RaycastingScene()
         scene.add_triangles(
-            o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.triangles.astype(np.uint32))
+            o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+            o3d.core.Tensor(mesh.triangles.astype(np.uint32)),
         )
         origin, dirs = camera.pixel_rays()
         unit = dirs / np.linalg.norm(dirs, axis=-1, keepdims=True)

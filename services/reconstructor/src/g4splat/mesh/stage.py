@@ -53,7 +53,7 @@ class MeshStage:
         try:
             result = extract_mesh(depth_views, config)
         except ValueError as exc:
-            raise RuntimeError(f"mesh extraction failed: {exc} (the surfels render no opaque surface)") from exc
+            raise RuntimeError(f"mesh extraction failed: {exc} (no surfel renders opaque)") from exc
         if result.mesh.is_empty():
             raise RuntimeError("TSDF fusion produced an empty mesh")
         ctx.report(0.8, "writing mesh.ply, mesh.glb, mesh.obj")

@@ -69,7 +69,8 @@ def derive_tsdf_params(depths: Sequence[np.ndarray], config: MeshConfig) -> Tsdf
             raise ValueError("no valid depth to fuse")
         depth_max = float(np.percentile(valid, config.depth_percentile)) * config.depth_margin
     voxel_size = config.voxel_size if config.voxel_size is not None else depth_max / config.resolution
-    return TsdfParams(voxel_size=voxel_size, sdf_trunc=config.sdf_trunc_voxels * voxel_size, depth_max=depth_max)
+    sdf_trunc = config.sdf_trunc_voxels * voxel_size
+    return TsdfParams(voxel_size=voxel_size, sdf_trunc=sdf_trunc, depth_max=depth_max)
 
 
 def fuse_tsdf(views: Iterable[DepthView], params: TsdfParams) -> TriangleMesh:

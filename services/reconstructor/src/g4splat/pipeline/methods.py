@@ -17,6 +17,7 @@ from g4splat.pipeline.stage import Stage
 def _two_dgs_stages() -> list[Stage]:
     from g4splat.eval.stage import EvalStage
     from g4splat.export.stage import ExportStage
+    from g4splat.ingest.stage import IngestStage
     from g4splat.mesh.stage import MeshStage
     from g4splat.poses.points_stage import SparsePointsStage
     from g4splat.poses.stage import PosesStage
@@ -24,6 +25,7 @@ def _two_dgs_stages() -> list[Stage]:
     from g4splat.train.stage import TrainStage
 
     return [
+        IngestStage(),
         PosesStage(),
         SparsePointsStage(),
         TrainStage(),

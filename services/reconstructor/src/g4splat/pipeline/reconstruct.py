@@ -35,7 +35,7 @@ def job_config(
     `device` becomes 'cuda' when a GPU is present unless `overrides` names it; `views` sets
     `poses.views`.
     """
-    merged: dict[str, Any] = {k: (dict(v) if isinstance(v, dict) else v) for k, v in (overrides or {}).items()}
+    merged = {k: (dict(v) if isinstance(v, dict) else v) for k, v in (overrides or {}).items()}
     merged.setdefault("device", default_device())
     if views is not None:
         merged.setdefault("poses", {})["views"] = views
@@ -64,7 +64,8 @@ def run_reconstruction(
     it again with the same arguments after a crash or a cancel continues where it stopped.
 
     Args:
-        input_path: a scene folder in the contract layout (posed: `sparse/0` or `transforms.json`).
+        input_path: a scene folder in the contract layout (posed or not), a folder of photos, a
+            zip of either, or a video file; unposed input is posed by SfM.
         out_dir: the job folder; created if absent.
         method: the pipeline; only the methods of `g4splat.pipeline.methods` exist.
         preset: the compute budget.
@@ -77,18 +78,13 @@ def run_reconstruction(
     Returns:
         The final manifest (also saved as `out_dir/manifest.json`).
     Raises:
-        UserError: bad input (missing scene, unposed scene, too few points, bad options).
+        UserError: bad input (missing or unsupported input, too few images, SfM failure, too few
+            points, bad options).
         JobCanceled: `is_canceled()` turned true.
     """
     input_path = Path(input_path)
     if not input_path.exists():
         raise UserError(f"input not found: {input_path}", code="input_missing")
-    if not input_path.is_dir():
-        raise UserError(
-            f"{input_path} is a file; video and zip input need the ingest stage, which lands with "
-            "the geometry front-end: pass a scene folder (images/ + sparse/0 or transforms.json)",
-            code="input_unsupported",
-        )
     if views is not None and views < 1:
         raise UserError(f"--views must be at least 1, got {views}", code="bad_views")
     stages = stages_for(method)
@@ -104,7 +100,8 @@ def run_reconstruction(
         is_canceled=is_canceled or (lambda: False),
     )
     if inpainter is not None and ctx.method not in INPAINTING_METHODS:
-        ctx.note(f"inpainter {InpainterBackend(inpainter).value} unused: method {ctx.method.value} does not inpaint")
+        backend = InpainterBackend(inpainter).value
+        ctx.note(f"inpainter {backend} unused: method {ctx.method.value} does not inpaint")
     try:
         return run_stages(ctx, stages)
     except ValueError as exc:

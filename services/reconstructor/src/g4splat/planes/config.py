@@ -75,10 +75,10 @@ class SuperpixelConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     scale: float = Field(
-        200.0,
+        500.0,
         gt=0.0,
-        description="Felzenszwalb's k: larger gives larger segments. Our value: segments large enough "
-        "to hold whole walls of the procedural rooms, as SAM's masks do.",
+        description="Felzenszwalb's k: larger gives larger segments. Ours: segments that hold whole "
+        "walls of the procedural rooms, as SAM's masks do.",
     )
     sigma: float = Field(1.0, ge=0.0, description="Gaussian pre-smoothing in pixels.")
     min_size_fraction: float = Field(
@@ -86,6 +86,12 @@ class SuperpixelConfig(BaseModel):
         gt=0.0,
         lt=1.0,
         description="Segments smaller than this fraction of the image are merged into a neighbour.",
+    )
+    colour_weight: float = Field(
+        0.2,
+        ge=0.0,
+        description="RGB in [0, 1] enters the feature with this weight: low, so that a patterned "
+        "wallpaper stays one segment while a change of material still cuts.",
     )
     normal_weight: float = Field(
         1.0,

@@ -127,18 +127,29 @@ def scene_points(views: Sequence[PlaneView], per_view: int) -> np.ndarray:
     return np.concatenate(chunks) if chunks else np.zeros((0, 3))
 
 
-def _fit_points(plane: GlobalPlane, views: Mapping[str, PlaneView], masks: Mapping[str, PlaneMasks],
-                config: PlanesConfig) -> tuple[list[np.ndarray], list[np.ndarray]]:  # fmt: skip
+@dataclass(frozen=True)
+class _LiftedView:
+    """A view's pixels usable for fitting (multi-view, valid depth), lifted to world points."""
+
+    points: np.ndarray
+    labels: np.ndarray
+
+    @classmethod
+    def of(cls, view: PlaneView, masks: PlaneMasks, min_views: int) -> _LiftedView:
+        ok = np.isfinite(view.depth) & (view.depth > 0) & (view.visible_views >= min_views) & (masks.labels >= 0)
+        lifted = view.camera.unproject_depth(np.where(ok, view.depth, 0.0).astype(np.float64))
+        return cls(points=lifted[ok], labels=masks.labels[ok])
+
+
+def _fit_points(plane: GlobalPlane, lifted: Mapping[str, _LiftedView], masks: Mapping[str, PlaneMasks],
+                views: Mapping[str, PlaneView], config: PlanesConfig) -> tuple[list[np.ndarray], list[np.ndarray]]:  # fmt: skip
     points, normals = [], []
     for ref in plane.members:
-        view, mask = views[ref.view], masks[ref.view]
-        ok = np.isfinite(view.depth) & (view.depth > 0) & (view.visible_views >= config.fit.min_views)
-        pixels = (mask.labels == ref.local_id) & ok
-        if pixels.sum() < config.fit.min_points:
+        mine = lifted[ref.view].points[lifted[ref.view].labels == ref.local_id]
+        if len(mine) < config.fit.min_points:
             continue
-        lifted = view.camera.unproject_depth(np.where(ok, view.depth, 0.0).astype(np.float64))
-        points.append(lifted[pixels])
-        normals.append(view.camera.R.T @ mask.normals[ref.local_id])
+        points.append(mine)
+        normals.append(views[ref.view].camera.R.T @ masks[ref.view].normals[ref.local_id])
     return points, normals
 
 
@@ -160,10 +171,16 @@ AREA_CELL_M = 0.02
 
 
 def fit_plane(plane: GlobalPlane, views: Mapping[str, PlaneView], masks: Mapping[str, PlaneMasks],
-              config: PlanesConfig, *, unit_scale: float, seed: int) -> FittedPlane:  # fmt: skip
-    """RANSAC on the members' multi-view pixels, refitted toward the members' mean normal."""
+              config: PlanesConfig, *, unit_scale: float, seed: int,
+              lifted: Mapping[str, _LiftedView] | None = None) -> FittedPlane:  # fmt: skip
+    """RANSAC on the members' multi-view pixels, refitted toward the members' mean normal.
+
+    `lifted` caches each view's usable pixels across planes (built here when None)."""
     fit = config.fit
-    points, normals = _fit_points(plane, views, masks, config)
+    if lifted is None:
+        names = {m.view for m in plane.members}
+        lifted = {n: _LiftedView.of(views[n], masks[n], fit.min_views) for n in names}
+    points, normals = _fit_points(plane, lifted, masks, views, config)
     total = sum(len(p) for p in points)
     if total < max(3, fit.min_points):
         return FittedPlane(plane.id, plane.members, plane.plane, False, total, 0, 0.0)
@@ -221,10 +238,11 @@ def fit_scene_planes(
             depth_tolerance=config.merge.depth_tolerance,
         )  # fmt: skip
     membership = merge_planes(local, points, config.merge, unit_scale=unit_scale, previous=previous)
+    lifted = {v.name: _LiftedView.of(v, masks[v.name], config.fit.min_views) for v in views}
     fitted = []
     for i, plane in enumerate(membership.planes):
         report(0.5 + 0.5 * i / max(len(membership.planes), 1), f"fit plane {plane.id}")
-        fitted.append(fit_plane(plane, by_name, masks, config, unit_scale=unit_scale, seed=seed))
+        fitted.append(fit_plane(plane, by_name, masks, config, unit_scale=unit_scale, seed=seed, lifted=lifted))
     return ScenePlanes(planes=tuple(fitted), membership=membership, unit_scale=unit_scale)
 
 

@@ -61,7 +61,7 @@ class SuperpixelSegmenter:
             [np.asarray(Image.fromarray(n[..., i].astype(np.float32)).resize((sw, sh), Image.BILINEAR)) for i in range(3)],
             axis=-1,
         )
-        features = np.concatenate([rgb, c.normal_weight * n_small], axis=-1)
+        features = np.concatenate([c.colour_weight * rgb, c.normal_weight * n_small], axis=-1)
         min_size = max(1, int(c.min_size_fraction * sh * sw))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # "image with third dimension of 6": intended

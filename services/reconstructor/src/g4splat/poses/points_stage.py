@@ -11,6 +11,7 @@ from typing import Any
 from g4splat.errors import UserError
 from g4splat.pipeline.context import JobContext
 from g4splat.poses.points_file import write_points
+from g4splat.poses.posed_scene import posed_scene_dir
 from g4splat.poses.stage import load_posed_scene
 from g4splat.poses.triangulate import triangulate_known_poses
 from g4splat.poses.views import PosedViews
@@ -22,10 +23,10 @@ class SparsePointsStage:
     def run(self, ctx: JobContext) -> dict[str, Any]:
         config = ctx.config.poses
         views = PosedViews.load(ctx.out_dir)
-        scene = load_posed_scene(ctx.scene_dir)
+        scene = load_posed_scene(posed_scene_dir(ctx))
         if scene.points is not None and len(scene.points) > 0:
             points, source, extra = scene.points, "points3D", {}
-            ctx.note("initial points from the scene's points3D (made from all its images, not only the training views)")
+            ctx.note("initial points from the scene's points3D (made from all its images, not only the training ones)")
         else:
             ctx.report(0.0, f"triangulating {len(views.train)} training views")
             result = triangulate_known_poses(

@@ -1,6 +1,9 @@
-"""Stage `poses`: load and check the scene, choose training and test views, undistort them.
+"""Stage `poses`: pose the scene (given poses, or SfM for unposed input), estimate its up
+direction and scale, choose training and test views, undistort them.
 
-Publishes `work/poses/views.json` (`PosedViews`); undistorted copies of distorted images go to
+Reads the ingested scene (`work/ingest/scene/`). Publishes the posed scene
+(`work/poses/scene/`, see `posed_scene`), `work/poses/scene_frame.json` (`SceneFrame`) and
+`work/poses/views.json` (`PosedViews`); undistorted copies of distorted images go to
 `work/poses/undistorted/`.
 """
 
@@ -9,13 +12,17 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from g4splat_shared.atomic import atomic_write_with
 from g4splat_shared.camera import Camera
 from g4splat_shared.scene_io import Scene, load_scene, undistort_image
 from PIL import Image
 
 from g4splat.errors import UserError
+from g4splat.ingest.stage import ingested_scene_dir
 from g4splat.pipeline.context import JobContext
+from g4splat.poses.posed_scene import link_given_scene, pose_unposed_scene, posed_scene_dir
+from g4splat.poses.up_and_scale import estimate_scene_frame
 from g4splat.poses.views import PosedView, PosedViews, evenly_spaced, spread_views
 
 
@@ -32,7 +39,7 @@ def load_posed_scene(scene_dir: Path, split_file: str = "split.json") -> Scene:
     if scene.cameras is None:
         raise UserError(
             f"{scene_dir} has no poses (no sparse/0 or transforms.json): unposed input needs the "
-            "SfM stage, coming with the geometry front-end",
+            "SfM stage: run the poses stage on it first",
             code="unposed",
         )
     return scene
@@ -88,8 +95,24 @@ class PosesStage:
 
     def run(self, ctx: JobContext) -> dict[str, Any]:
         config = ctx.config.poses
-        scene = load_posed_scene(ctx.scene_dir)
-        train, test = choose_views(scene, config.views, ctx)
+        source = _read_scene(ingested_scene_dir(ctx))
+        views = config.views
+        sfm: dict[str, Any] = {}
+        if source.cameras is None:
+            sfm = pose_unposed_scene(ctx, source)
+            views = None  # the SfM branch's split.json already holds the --views choice
+        else:
+            link_given_scene(source.root, ctx.out_dir)
+        scene = load_posed_scene(posed_scene_dir(ctx))
+        frame = estimate_scene_frame(
+            list((scene.cameras or {}).values()),
+            scene.points.xyz if scene.points is not None else np.zeros((0, 3)),
+            config.frame,
+            metadata=scene.metadata,
+            seed=ctx.seed,
+        )
+        frame.save(ctx.out_dir)
+        train, test = choose_views(scene, views, ctx)
         test = evenly_spaced(test, config.max_test_views)
         cameras = scene.cameras or {}
         undistorted_dir = ctx.stage_dir(self.name) / "undistorted"
@@ -103,5 +126,14 @@ class PosesStage:
             "train_views": train,
             "test_views": len(test),
             "undistorted": sum(v.image_path.parent == undistorted_dir for v in train_views + test_views),
-            "pose_source": "sparse/0" if (scene.root / "sparse" / "0").is_dir() else "transforms.json",
+            "pose_source": "sfm" if sfm else ("sparse/0" if (scene.root / "sparse" / "0").is_dir() else "transforms.json"),
+            **({"sfm": sfm} if sfm else {}),
+            "scene_frame": frame.to_json(),
         }
+
+
+def _read_scene(scene_dir: Path) -> Scene:
+    try:
+        return load_scene(scene_dir)
+    except ValueError as exc:
+        raise UserError(f"cannot read scene: {exc}", code="bad_scene") from exc

@@ -2,6 +2,9 @@
 
 The poses stay fixed; COLMAP's point triangulator builds tracks from the verified matches,
 triangulates them, merges and completes tracks, and refines the points (not the cameras).
+Matching is COLMAP's (global ratio test, then two-view RANSAC): restricting candidates to the
+known epipolar lines instead finds many more matches on repetitive wallpaper, but most of them
+wrong (a look-alike on the line), and every pair yields some even when the views do not overlap.
 Everything COLMAP writes (database.db, the model) stays in the working folder, and a rerun with
 the same views and settings reads the model back instead of matching again.
 """

@@ -28,10 +28,10 @@ _SMOOTHING_M = 0.3
 # (a room is about 5 m across).
 _YAW_BINS = 72
 _OPEN_DEPTH_M = 4.0
-# Pull of the walking direction on the viewing direction, and of a per-path random liking
-# for some directions, so that two paths through one room do not look the same way.
-_HEADING_WEIGHT = 0.25
-_WHIM_WEIGHT = 0.1
+# Pull on the viewing direction of the walking direction, and of a preferred direction
+# that turns steadily along the path, so that the views cover every side of the room.
+_HEADING_WEIGHT = 0.15
+_PAN_WEIGHT = 0.3
 # Routes pay extra near obstacles (cost x (1 + pull / clearance)), so they keep to the
 # middle of the free floor; waypoints are at least a metre apart.
 _CENTRELINE_PULL_M = 0.3
@@ -259,10 +259,11 @@ def plan_path(
 ) -> PathPlan | None:
     """One try at a path of `views` cameras; None when the walk got stuck or left the floor.
 
-    Where the camera looks trades three wishes: see far into the room and its furniture
+    Where the camera looks trades four wishes: see far into the room and its furniture
     (`look_scores`; `furnishing` [T] marks the triangles that are not bare walls, floor or
-    ceiling), look roughly where one walks, and turn slowly (at most 10 degrees per view
-    before the sweep).
+    ceiling), look roughly where one walks, look around the whole room over the path
+    (`config.look_around_turns`), and turn slowly (at most 10 degrees per view before the
+    sweep).
     """
     length = (views - 1) * config.view_spacing_m
     raw = waypoint_walk(walkable, length + 4 * _SMOOTHING_M, rng)
@@ -290,7 +291,10 @@ def plan_path(
     bin_yaw = np.arange(_YAW_BINS) * 2 * np.pi / _YAW_BINS
     score = look_scores(positions, pitch, raycaster, fov_x, furnishing)
     score += _HEADING_WEIGHT * np.cos(bin_yaw[None, :] - heading[:, None])
-    score += _WHIM_WEIGHT * rng.random((1, _YAW_BINS))
+    pan = rng.uniform(0, 2 * np.pi) + rng.choice([-1.0, 1.0]) * 2 * np.pi * (
+        config.look_around_turns * np.arange(views) / views
+    )
+    score += _PAN_WEIGHT * np.cos(bin_yaw[None, :] - pan[:, None])
     track = smooth_yaw_track(score, max_step_bins=2, step_penalty=0.01)
     yaw = gaussian_filter1d(np.unwrap(bin_yaw[track]), 2.0, mode="nearest")
     yaw += np.radians(config.yaw_sweep_degrees) * np.sin(

@@ -109,6 +109,12 @@ class SynthConfig(BaseModel):
     yaw_sweep_period_views: float = Field(
         32.0, gt=0.0, description="Views per full look-around sweep."
     )
+    look_around_turns: float = Field(
+        1.5,
+        ge=0.0,
+        description="Full turns a preferred viewing direction makes along the path, so the "
+        "views cover every side of the room.",
+    )
     pitch_degrees: Range = Field(
         (-22.0, -6.0), description="Camera pitch (negative looks down), a smooth wander."
     )

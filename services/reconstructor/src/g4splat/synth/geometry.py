@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+_MAX_ASPECT = 8.0
+
 
 @dataclass(frozen=True)
 class MeshPart:
@@ -97,22 +99,33 @@ def quad(
     """The parallelogram origin + a * edge_u + b * edge_v, a, b in [0, 1].
 
     Its normal is edge_u x edge_v; surface coordinates run along the two edges in metres,
-    starting at `uv_origin` so that neighbouring quads can continue one pattern.
+    starting at `uv_origin` so that neighbouring quads can continue one pattern. A long thin
+    quad is cut across its length into pieces at most `_MAX_ASPECT` times longer than wide:
+    sliver triangles defeat float32 closest-point queries on the ground-truth mesh.
     """
     o, eu, ev = (np.asarray(x, dtype=np.float64) for x in (origin, edge_u, edge_v))
     lu, lv = float(np.linalg.norm(eu)), float(np.linalg.norm(ev))
-    vertices = np.stack([o, o + eu, o + eu + ev, o + ev])
+    nu = max(1, int(np.ceil(lu / (_MAX_ASPECT * lv))))
+    nv = max(1, int(np.ceil(lv / (_MAX_ASPECT * lu))))
+    a, b = np.meshgrid(np.linspace(0.0, 1.0, nu + 1), np.linspace(0.0, 1.0, nv + 1))
+    a, b = a.ravel(), b.ravel()
+    vertices = o + a[:, None] * eu + b[:, None] * ev
     u0, v0 = uv_origin
-    uv = np.array([[u0, v0], [u0 + lu, v0], [u0 + lu, v0 + lv], [u0, v0 + lv]])
-    triangles = np.array([[0, 1, 2], [0, 2, 3]])
+    uv = np.column_stack([u0 + a * lu, v0 + b * lv])
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv))
+    c00 = (j * (nu + 1) + i).ravel()
+    c10, c01 = c00 + 1, c00 + nu + 1
+    c11 = c01 + 1
+    triangles = np.concatenate([np.stack([c00, c10, c11], 1), np.stack([c00, c11, c01], 1)])
     normal = np.cross(eu, ev)
     normal /= np.linalg.norm(normal)
+    count = len(triangles)
     return MeshPart(
         vertices=vertices,
         triangles=triangles,
         corner_uv=uv[triangles],
-        corner_normals=np.broadcast_to(normal, (2, 3, 3)).copy(),
-        material=np.full(2, material, dtype=np.int32),
+        corner_normals=np.broadcast_to(normal, (count, 3, 3)).copy(),
+        material=np.full(count, material, dtype=np.int32),
     )
 
 
@@ -182,24 +195,33 @@ def cylinder(
     """
     top = radius if top_radius is None else top_radius
     c = np.asarray(base_center, dtype=np.float64)
+    facet = 2 * np.pi * max(radius, top) / segments
+    rings = max(1, int(np.ceil(height / (_MAX_ASPECT * facet))))
     ang = np.linspace(0.0, 2 * np.pi, segments + 1)
+    level = np.linspace(0.0, 1.0, rings + 1)
     ring = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    bottom = np.column_stack([ring * radius, np.zeros(segments + 1)]) + c
-    upper = np.column_stack([ring * top, np.full(segments + 1, height)]) + c
-    vertices = np.concatenate([bottom, upper])
-    i = np.arange(segments)
-    j = segments + 1
-    triangles = np.concatenate(
-        [np.stack([i, i + 1, i + 1 + j], 1), np.stack([i, i + 1 + j, i + j], 1)]
+    r = radius + (top - radius) * level
+    vertices = (
+        np.concatenate(
+            [
+                np.column_stack([ring * rk, np.full(segments + 1, lk * height)])
+                for rk, lk in zip(r, level, strict=True)
+            ]
+        )
+        + c
     )
+    i, k = np.meshgrid(np.arange(segments), np.arange(rings))
+    a = (k * (segments + 1) + i).ravel()
+    b, d = a + 1, a + segments + 1
+    triangles = np.concatenate([np.stack([a, b, d + 1], 1), np.stack([a, d + 1, d], 1)])
     arc = ang * radius
     uv = np.concatenate(
-        [np.column_stack([arc, np.zeros(j)]), np.column_stack([arc, np.full(j, height)])]
+        [np.column_stack([arc, np.full(segments + 1, lk * height)]) for lk in level]
     )
     slope = (radius - top) / height
     normals = np.column_stack([ring, np.full(segments + 1, slope)])
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    normals = np.concatenate([normals, normals])
+    normals = np.tile(normals, (rings + 1, 1))
     side = MeshPart(
         vertices=vertices,
         triangles=triangles,

@@ -1,0 +1,121 @@
+"""Stage `planes`: plane masks per view -> global planes -> RANSAC fits -> plane-aware depth.
+
+Reads the training views (`work/poses/views.json`), the aligned charts (chart depth, normals,
+mean curvature and cross-view visibility, `work/charts/`) and the initial depth
+(`work/depth_init/`); publishes `work/planes/` (see `g4splat.planes.files`), `OUT/planes.json`
+and the pictures of `g4splat.planes.export`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from g4splat_shared.scene_io import read_rgb
+
+from g4splat.pipeline.context import JobContext
+from g4splat.planes import export
+from g4splat.planes.config import PlanesConfig
+from g4splat.planes.files import ViewPlaneDepth, membership_path, save_index, save_view
+from g4splat.planes.plane_depth import DepthSource
+from g4splat.planes.scene_planes import PlaneView, detect_planes, fit_scene_planes, view_plane_depth
+from g4splat.planes.segmentation import make_segmenter
+from g4splat.poses.views import PosedViews
+
+
+def scene_unit_scale(scene_dir: Path, views: Sequence[PlaneView], assumed_view_depth: float) -> float:
+    """Scene units per metre: 1 when scene.json says the scene is in metres, else the training
+    views' median depth / `assumed_view_depth` (a room seen from inside)."""
+    metadata = Path(scene_dir) / "scene.json"
+    if metadata.exists() and json.loads(metadata.read_text()).get("scale") == "metres":
+        return 1.0
+    depths = np.concatenate([v.depth[np.isfinite(v.depth) & (v.depth > 0)] for v in views])
+    return float(np.median(depths)) / assumed_view_depth if len(depths) else 1.0
+
+
+def load_plane_views(out_dir: Path) -> tuple[list[PlaneView], dict[str, np.ndarray]]:
+    """The training views with their charts and initial depth, and each view's chart curvature."""
+    from g4splat.charts.files import ChartSet
+    from g4splat.depth_init.files import InitialDepths
+
+    views = PosedViews.load(out_dir)
+    charts = ChartSet.load(out_dir)
+    initial = InitialDepths.load(out_dir)
+    out, curvature = [], {}
+    for view in views.train:
+        chart = charts.by_name(view.name)
+        known = np.isfinite(chart.depth) & (chart.depth > 0)
+        out.append(
+            PlaneView(
+                name=view.name,
+                camera=view.camera,
+                image=read_rgb(view.image_path),
+                depth=chart.depth,
+                normals=chart.normals,
+                visible_views=np.where(known, chart.visibility + 1, 0),
+                initial_depth=initial.by_name(view.name).aligned.depth,
+            )
+        )
+        curvature[view.name] = chart.mean_curvature
+    return out, curvature
+
+
+class PlanesStage:
+    name = "planes"
+
+    def run(self, ctx: JobContext) -> dict[str, Any]:
+        config: PlanesConfig = ctx.config.planes
+        views, chart_curvature = load_plane_views(ctx.out_dir)
+        unit_scale = scene_unit_scale(ctx.scene_dir, views, config.assumed_view_depth)
+        segmenter = make_segmenter(config, ctx.config.device)
+        masks = {}
+        for i, view in enumerate(views):
+            ctx.report(0.3 * i / len(views), f"plane masks of {view.name}")
+            masks[view.name] = detect_planes(view, segmenter, config, seed=ctx.seed)
+        planes = fit_scene_planes(
+            views, masks, config, unit_scale=unit_scale, seed=ctx.seed,
+            progress=lambda fraction, message: ctx.report(0.3 + 0.5 * fraction, message),
+        )  # fmt: skip
+        ctx.report(0.8, "plane-aware depth")
+        folder = ctx.stage_dir(self.name)
+        depths, entries = {}, []
+        for view in views:
+            depth = view_plane_depth(view, masks[view.name], planes, config)
+            depths[view.name] = depth
+            on_plane = depth.source == DepthSource.PLANE
+            curvature = np.where(on_plane, 0.0, chart_curvature[view.name]).astype(np.float32)
+            save_view(ctx.out_dir, ViewPlaneDepth(view.name, masks[view.name].labels, depth.depth,
+                                                  depth.normals, curvature, depth.source))  # fmt: skip
+            entries.append(
+                {
+                    "name": view.name,
+                    "local_planes": masks[view.name].count,
+                    "source_fractions": {s.name.lower(): round(float((depth.source == s).mean()), 4) for s in DepthSource},
+                    "initial_alignment": None if depth.alignment is None else
+                    {"scale": depth.alignment.scale, "shift": depth.alignment.shift},
+                }  # fmt: skip
+            )
+        planes.membership.save(membership_path(ctx.out_dir))
+        ctx.report(0.9, "exports")
+        export.write_overlays(folder, views, masks, planes)
+        points, colours = export.plane_points(views, masks, depths, planes)
+        export.write_points_ply(folder / "planes_points.ply", points, colours)
+        export.write_points_preview(folder / "planes_points.png", points, colours, [v.camera for v in views])
+        export.write_planes_json(ctx.out_dir, planes)
+        save_index(ctx.out_dir, unit_scale, entries)
+        fitted = [p for p in planes.planes if p.fitted]
+        return {
+            "segmentation": config.segmentation.value,
+            "unit_scale": unit_scale,
+            "local_planes": sum(m.count for m in masks.values()),
+            "global_planes": len(planes.planes),
+            "fitted_planes": len(fitted),
+            "multi_view_planes": sum(len(p.views) > 1 for p in fitted),
+            "plane_pixel_fraction": round(
+                float(np.mean([(d.source == DepthSource.PLANE).mean() for d in depths.values()])), 4
+            ),
+            "views": entries,
+        }
