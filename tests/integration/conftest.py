@@ -33,7 +33,11 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
 
 @pytest.fixture(scope="session")
 def native_rasterizer() -> None:
-    """Build the native CPU rasterizer before any worker needs it (a no-op when it is built)."""
+    """Build the native CPU rasterizer before any worker needs it (a no-op when it is built).
+
+    Built in this process's environment, which the workers inherit: torch runs the first
+    `ninja` on PATH, and two ninja versions take each other's builds for stale.
+    """
     cmd = [sys.executable, "-m", "g4splat.render.cpu_backend", "--build"]
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)

@@ -94,7 +94,6 @@ class ServiceProcesses:
             G4SPLAT_REDIS_URL=self.redis_url,
             G4SPLAT_HOST="127.0.0.1",
             G4SPLAT_PORT=str(self.api_port),
-            PATH=f"{VENV_BIN}{os.pathsep}{env.get('PATH', '')}",
         )
         env.update(self.extra_env)
         return env

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from g4splat.charts.config import ChartsConfig
+from g4splat.depth_init.config import DepthInitConfig
 from g4splat.eval.config import EvalConfig
 from g4splat.ingest.config import IngestConfig
 from g4splat.mesh.config import MeshConfig
@@ -29,6 +31,13 @@ class PipelineConfig(BaseModel):
     )
     poses: PosesConfig = Field(
         default_factory=PosesConfig, description="Training/test views and initial points (poses stage)."
+    )
+    depth_init: DepthInitConfig = Field(
+        default_factory=DepthInitConfig,
+        description="Initial per-view depth (Depth Anything V2 or plane-sweep stereo) aligned to the sparse points.",
+    )
+    charts: ChartsConfig = Field(
+        default_factory=ChartsConfig, description="MAtCha chart alignment of the initial depths (charts stage)."
     )
     mesh: MeshConfig = Field(
         default_factory=MeshConfig, description="TSDF fusion of rendered depth and mesh cleaning."

@@ -56,10 +56,17 @@ _INGEST_TEST: dict[str, Any] = {"max_image_size": 320, "video": {"target_frames"
 # fractions of the image and need no change.
 _PLANES_TEST: dict[str, Any] = {"fit": {"trials": 200, "max_points": 5000}, "merge": {"points_per_view": 5000}}
 
+# Geometry front-end budgets. cpu: stereo at 320 px with 64 planes, charts at 128 px for 300
+# iterations (MAtCha: 512 px, 1000 iterations); test: seconds on tiny images.
+_DEPTH_INIT_CPU: dict[str, Any] = {"mvs": {"num_planes": 64}}
+_DEPTH_INIT_TEST: dict[str, Any] = {"mvs": {"resolution": 64, "num_planes": 24, "window": 5}}
+_CHARTS_CPU: dict[str, Any] = {"resolution": 128, "iterations": 300}
+_CHARTS_TEST: dict[str, Any] = {"resolution": 32, "iterations": 10, "history_interval": 5}
+
 PRESETS: dict[Preset, dict[str, Any]] = {
     Preset.PAPER: {},
-    Preset.CPU: {"train": _TRAIN_CPU, "mesh": _MESH_CPU, "ingest": _INGEST_CPU},
-    Preset.TEST: {"eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST, "mesh": _MESH_TEST, "poses": _POSES_TEST, "ingest": _INGEST_TEST, "planes": _PLANES_TEST},
+    Preset.CPU: {"depth_init": _DEPTH_INIT_CPU, "charts": _CHARTS_CPU, "train": _TRAIN_CPU, "mesh": _MESH_CPU, "ingest": _INGEST_CPU},
+    Preset.TEST: {"depth_init": _DEPTH_INIT_TEST, "charts": _CHARTS_TEST, "eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST, "mesh": _MESH_TEST, "poses": _POSES_TEST, "ingest": _INGEST_TEST, "planes": _PLANES_TEST},
 }
 
 

@@ -31,6 +31,7 @@ from g4splat.depth_init.projection import (
     sample_map,
     to_grid,
 )
+from g4splat.depth_init.resample import longer_side_size, resample_depth
 
 _EPS = 1e-8
 _UNSEEN = -2.0
@@ -57,12 +58,6 @@ def grayscale(image: np.ndarray) -> Tensor:
     """[H, W] float32 luma in [0, 1] (Rec. 601 weights) of an [H, W, 3] uint8 RGB image."""
     rgb = torch.from_numpy(np.ascontiguousarray(image)).float() / 255.0
     return rgb @ torch.tensor([0.299, 0.587, 0.114])
-
-
-def stereo_size(camera: Camera, resolution: int) -> tuple[int, int]:
-    """(width, height) with the longer side at most `resolution`, aspect kept."""
-    scale = min(1.0, resolution / max(camera.width, camera.height))
-    return max(1, round(camera.width * scale)), max(1, round(camera.height * scale))
 
 
 def resize_gray(gray: Tensor, width: int, height: int) -> Tensor:
@@ -281,29 +276,6 @@ def consistent_source_counts(
     return counts
 
 
-def upsample_depth(depth: Tensor, confidence: Tensor, height: int, width: int) -> tuple[Tensor, Tensor]:
-    """Depth and confidence at [height, width]: bilinear in inverse depth over valid pixels.
-
-    An output pixel is valid only where all the input pixels it blends are valid, so holes grow
-    by at most one input pixel and no depth is invented across them.
-
-    Args:
-        depth: [h, w] z-depth, NaN where unknown; confidence: [h, w].
-    Returns:
-        depth [height, width] (NaN where unknown), confidence [height, width] (0 there).
-    """
-    if tuple(depth.shape) == (height, width):
-        return depth, torch.where(torch.isfinite(depth), confidence, torch.zeros_like(confidence))
-    valid = torch.isfinite(depth) & (depth > 0)
-    inverse = torch.where(valid, 1.0 / torch.where(valid, depth, torch.ones_like(depth)), torch.zeros_like(depth))
-    stack = torch.stack([inverse, valid.float(), confidence * valid])[None]
-    up = F.interpolate(stack, size=(height, width), mode="bilinear", align_corners=False)[0]
-    ok = up[1] > 0.999
-    out_depth = torch.where(ok, 1.0 / up[0].clamp(min=_EPS), torch.full_like(up[0], float("nan")))
-    out_conf = torch.where(ok, up[2], torch.zeros_like(up[2]))
-    return out_depth, out_conf
-
-
 class MvsBackend:
     """Plane-sweep stereo over the given views; metric depth in the poses' units."""
 
@@ -327,7 +299,7 @@ class MvsBackend:
         config = self.config
         stereo_cameras, grays = [], []
         for view in views:
-            w, h = stereo_size(view.camera, config.resolution)
+            w, h = longer_side_size(view.camera.width, view.camera.height, config.resolution)
             stereo_cameras.append(view.camera.resized(w, h))
             grays.append(resize_gray(grayscale(view.image), w, h))
         K, w2c = camera_tensors(stereo_cameras, torch.float64)
@@ -360,7 +332,7 @@ class MvsBackend:
             ]
         estimates = []
         for view, depth, res in zip(views, depths, results):
-            full_depth, full_conf = upsample_depth(depth, res.confidence, view.camera.height, view.camera.width)
+            full_depth, full_conf = resample_depth(depth, res.confidence, view.camera.width, view.camera.height)
             estimates.append(
                 DepthEstimate(values=full_depth.numpy(), kind=DepthKind.DEPTH, confidence=full_conf.numpy())
             )

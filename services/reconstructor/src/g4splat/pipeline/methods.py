@@ -36,8 +36,20 @@ def _two_dgs_stages() -> list[Stage]:
     ]
 
 
+def _matcha_stages() -> list[Stage]:
+    """2DGS with MAtCha's geometry front-end: initial depth, aligned charts as supervision."""
+    from g4splat.charts.stage import ChartsStage
+    from g4splat.depth_init.stage import DepthInitStage
+    from g4splat.train.stage import TrainStage
+
+    stages = _two_dgs_stages()
+    at = next(i for i, s in enumerate(stages) if isinstance(s, TrainStage))
+    return [*stages[:at], DepthInitStage(), ChartsStage(), *stages[at:]]
+
+
 METHOD_STAGES: dict[Method, Callable[[], list[Stage]]] = {
     Method.TWO_DGS: _two_dgs_stages,
+    Method.MATCHA: _matcha_stages,
 }
 
 # The methods with the generative loop (the paper's GP rows): they take an inpainter.

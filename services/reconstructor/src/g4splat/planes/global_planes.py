@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -80,6 +80,10 @@ class GlobalPlanes:
     def membership(self) -> dict[PlaneRef, int]:
         """Local plane -> id of the global plane holding it."""
         return {m: p.id for p in self.planes for m in p.members}
+
+    def state(self) -> SavedMembership:
+        """The merge state a later `merge_planes(previous=...)` continues from."""
+        return SavedMembership(members={p.id: p.members for p in self.planes}, next_id=self.next_id)
 
     def save(self, path: Path) -> Path:
         """Write ids and members (the merge state a later call resumes from) atomically."""
@@ -222,7 +226,3 @@ def merge_planes(
     )
     return GlobalPlanes(planes=planes, next_id=next_id)
 
-
-def with_plane(plane: GlobalPlane, geometry: Plane) -> GlobalPlane:
-    """`plane` with its geometry replaced (e.g. by the RANSAC fit)."""
-    return replace(plane, plane=geometry)

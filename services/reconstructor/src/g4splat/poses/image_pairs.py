@@ -44,7 +44,7 @@ def word_signatures(descriptors: Sequence[np.ndarray], words: int, seed: int = 0
         without descriptors); words' <= words.
     """
     rng = np.random.default_rng(seed)
-    arrays = [np.asarray(d, dtype=np.float32).reshape(len(d), -1) for d in descriptors]
+    arrays = [np.asarray(d, dtype=np.float32) for d in descriptors]
     present = [a for a in arrays if len(a)]
     if not present:
         return np.zeros((len(arrays), 1))
@@ -76,10 +76,18 @@ def nearest_centroid(points: np.ndarray, centroids: np.ndarray) -> np.ndarray:
 
 
 def kmeans(points: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
-    """[k', D] centroids (k' <= k) of Lloyd's k-means on `points` [N, D], started from k
-    distinct random points; clusters that empty out are dropped."""
+    """[k', D] centroids (k' <= k) of Lloyd's k-means on `points` [N, D], seeded by k-means++
+    (Arthur & Vassilvitskii, 2007); clusters that empty out are dropped."""
     x = np.asarray(points, dtype=np.float32)
-    centroids = x[rng.choice(len(x), min(k, len(x)), replace=False)]
+    chosen = [int(rng.integers(len(x)))]
+    nearest = ((x - x[chosen[0]]) ** 2).sum(axis=1)
+    for _ in range(min(k, len(x)) - 1):
+        total = nearest.sum()
+        if total <= 0:
+            break
+        chosen.append(int(rng.choice(len(x), p=nearest / total)))
+        nearest = np.minimum(nearest, ((x - x[chosen[-1]]) ** 2).sum(axis=1))
+    centroids = x[chosen]
     for _ in range(_KMEANS_ITERATIONS):
         label = nearest_centroid(x, centroids)
         order = np.argsort(label, kind="stable")

@@ -130,7 +130,7 @@ def write_sfm_scene(
     if metadata:
         atomic_write_json(build / METADATA_FILE, metadata)
     publish_dir(build, final)
-    return {"points": len(supported.points), "points_before_view_filter": len(model.points)}
+    return {"points_seen_by_train_views": len(supported.points)}
 
 
 def _finite(observations: dict, keypoints: dict) -> tuple[dict, dict]:

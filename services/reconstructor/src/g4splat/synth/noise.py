@@ -14,11 +14,24 @@ _M1, _M2, _M3, _M4 = (np.uint32(v) for v in (0x8DA6B343, 0xD8163841, 0xCB1AB31F,
 
 
 def _as_uint32(a: np.ndarray | int) -> np.ndarray:
-    """Integers (or integral floats) to uint32, wrapping negatives modulo 2^32."""
+    """Integers (or integral floats within int32 range) to uint32, negatives wrapping
+    modulo 2^32."""
     a = np.asarray(a)
+    if a.dtype == np.uint32:
+        return a
     if a.dtype.kind == "f":
-        a = a.astype(np.int64)
+        return a.astype(np.int32).view(np.uint32)
     return a.astype(np.uint32)
+
+
+def _finalise(h: np.ndarray) -> np.ndarray:
+    """Avalanche the mixed lattice and seed bits; uint32 in, float32 in [0, 1) out."""
+    h ^= h >> np.uint32(15)
+    h *= _M4
+    h ^= h >> np.uint32(13)
+    h *= _M1
+    h ^= h >> np.uint32(16)
+    return h.astype(np.float32) * np.float32(1.0 / 4294967296.0)
 
 
 def hash2(ix: np.ndarray, iy: np.ndarray, seed: np.ndarray | int) -> np.ndarray:
@@ -31,13 +44,7 @@ def hash2(ix: np.ndarray, iy: np.ndarray, seed: np.ndarray | int) -> np.ndarray:
     Returns:
         [N] float32.
     """
-    h = (_as_uint32(ix) * _M1) ^ (_as_uint32(iy) * _M2) ^ (_as_uint32(seed) * _M3)
-    h ^= h >> np.uint32(15)
-    h *= _M4
-    h ^= h >> np.uint32(13)
-    h *= _M1
-    h ^= h >> np.uint32(16)
-    return h.astype(np.float32) * np.float32(1.0 / 4294967296.0)
+    return _finalise((_as_uint32(ix) * _M1) ^ (_as_uint32(iy) * _M2) ^ (_as_uint32(seed) * _M3))
 
 
 def band_weight(frequency: np.ndarray | float, footprint: np.ndarray) -> np.ndarray:
@@ -49,20 +56,28 @@ def band_weight(frequency: np.ndarray | float, footprint: np.ndarray) -> np.ndar
     return np.clip((0.5 - cycles_per_pixel) / 0.25, 0.0, 1.0)
 
 
-def value_noise(x: np.ndarray, y: np.ndarray, seed: np.ndarray) -> np.ndarray:
-    """Smooth lattice noise in [0, 1] with unit cell size; x, y, seed: [N]. Returns [N]."""
+def value_noise(x: np.ndarray, y: np.ndarray, seed: np.ndarray | int) -> np.ndarray:
+    """Smooth lattice noise in [0, 1] with unit cell size; x, y, seed: [N]. Returns [N].
+
+    The four corner hashes are `hash2` of the cell's corners, sharing their products.
+    """
     x0, y0 = np.floor(x), np.floor(y)
     fx, fy = x - x0, y - y0
-    ix, iy = x0.astype(np.int64), y0.astype(np.int64)
     sx = fx * fx * fx * (fx * (fx * 6 - 15) + 10)
     sy = fy * fy * fy * (fy * (fy * 6 - 15) + 10)
-    a = hash2(ix, iy, seed)
-    b = hash2(ix + 1, iy, seed)
-    c = hash2(ix, iy + 1, seed)
-    d = hash2(ix + 1, iy + 1, seed)
-    top = a + (b - a) * sx
-    bottom = c + (d - c) * sx
-    return top + (bottom - top) * sy
+    left = _as_uint32(x0) * _M1
+    bottom = _as_uint32(y0) * _M2
+    salt = _as_uint32(seed) * _M3
+    right, top = left + _M1, bottom + _M2
+    left ^= salt
+    right ^= salt
+    a = _finalise(left ^ bottom)
+    b = _finalise(right ^ bottom)
+    c = _finalise(left ^ top)
+    d = _finalise(right ^ top)
+    lower = a + (b - a) * sx
+    upper = c + (d - c) * sx
+    return lower + (upper - lower) * sy
 
 
 def fbm(
@@ -84,11 +99,11 @@ def fbm(
     total = np.zeros_like(x)
     norm = 0.0
     amplitude, frequency = 1.0, 1.0
-    seed = np.asarray(seed, dtype=np.int64)
+    seed = _as_uint32(seed)
     for octave in range(octaves):
         w = band_weight(frequency, footprint)
         if np.any(w > 0):
-            layer = value_noise(x * frequency, y * frequency, seed + 7919 * octave)
+            layer = value_noise(x * frequency, y * frequency, seed + np.uint32(7919 * octave))
             total += amplitude * (0.5 + w * (layer - 0.5))
         else:
             total += amplitude * 0.5

@@ -40,7 +40,7 @@ class RayHits:
     """What rays hit. All [N] unless noted; misses have t = inf and triangle = -1.
 
     Attributes:
-        t: ray parameter of the hit (distance in units of each direction's length).
+        t: float32 ray parameter of the hit (distance in units of each direction's length).
         triangle: hit triangle index into the scene mesh.
         barycentric: [N, 2] weights (b1, b2) of corners 1 and 2; corner 0 gets 1 - b1 - b2.
     """
@@ -94,17 +94,21 @@ class SceneRaycaster:
 
     def cast(self, origins: np.ndarray, directions: np.ndarray) -> RayHits:
         """Closest hits of rays. origins: [N, 3] or [3]; directions: [N, 3], any length."""
-        origins = np.broadcast_to(origins, directions.shape)
-        rays = np.concatenate([origins, directions], axis=1).astype(np.float32)
+        rays = np.empty((len(directions), 6), dtype=np.float32)
+        rays[:, :3] = origins
+        rays[:, 3:] = directions
         out = self._scene.cast_rays(o3d.core.Tensor(rays))
-        t = out["t_hit"].numpy().astype(np.float64)
+        t = out["t_hit"].numpy()
         triangle = out["primitive_ids"].numpy().astype(np.int64)
         triangle[~np.isfinite(t)] = -1
-        return RayHits(t, triangle, out["primitive_uvs"].numpy().astype(np.float64))
+        return RayHits(t, triangle, out["primitive_uvs"].numpy())
 
     def occluded(self, origins: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """[N] True where a surface lies strictly between origins [N, 3] and targets [N, 3]."""
-        rays = np.concatenate([origins, targets - origins], axis=1).astype(np.float32)
+        rays = np.empty((len(origins), 6), dtype=np.float32)
+        rays[:, :3] = origins
+        rays[:, 3:] = targets
+        rays[:, 3:] -= origins
         return self._scene.test_occlusions(o3d.core.Tensor(rays), tfar=1.0 - 1e-4).numpy()
 
     def distance(self, points: np.ndarray) -> np.ndarray:
@@ -131,9 +135,9 @@ class SceneRaycaster:
         if np.any(h):
             tri = hits.triangle[h]
             dh = d[h]
-            t = hits.t[h].astype(np.float32)
+            t = hits.t[h]
             points = origin.astype(np.float32) + t[:, None] * dh
-            b = hits.barycentric[h].astype(np.float32)
+            b = hits.barycentric[h]
             weights = np.column_stack([1.0 - b[:, 0] - b[:, 1], b[:, 0], b[:, 1]])
             geometric = self._face_normals[tri]
             toward = _dot(geometric, dh)
@@ -177,8 +181,7 @@ class SceneRaycaster:
             lambert *= _dot(geometric, to_light) > 0
             if s.shadows:
                 lit = np.nonzero(lambert > 0)[0]
-                target = np.broadcast_to(position, (len(lit), 3))
-                lambert[lit[self.occluded(lifted[lit], target)]] = 0.0
+                lambert[lit[self.occluded(lifted[lit], position)]] = 0.0
             falloff = light.intensity / (1.0 + (distance / s.falloff) ** 2)
             total += (lambert * falloff)[:, None] * np.asarray(light.color, dtype=np.float32)
         return total
