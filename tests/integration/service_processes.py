@@ -23,9 +23,10 @@ from service_topology import compose_commands
 
 VENV_BIN = Path(sys.executable).parent
 
-# Short leases and a quick reconciler, so that the fault tests see a take-over in seconds.
+# A quick reconciler, so that the fault tests see lost messages re-enqueued in seconds. Dead
+# holders on this host are taken over at once, so the lease TTL need not be short.
 TEST_SETTINGS = {
-    "G4SPLAT_LEASE_TTL_S": "6",
+    "G4SPLAT_LEASE_TTL_S": "30",
     "G4SPLAT_MAX_ATTEMPTS": "3",
     "G4SPLAT_RECONCILE_INTERVAL_S": "1",
     "G4SPLAT_RECONCILE_GRACE_S": "2",

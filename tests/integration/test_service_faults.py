@@ -37,9 +37,11 @@ def _assert_each_stage_completed_once(follower: EventFollower) -> Counter:
 
 
 def _assert_artifacts_published_once(service, job: dict) -> None:
+    """Each output listed once, and what is served is what the record says was published."""
     names = [a["name"] for a in job["artifacts"]]
     assert "mesh.ply" in names and len(names) == len(set(names))
-    for artifact in job["artifacts"]:
+    # Archives (sha256 null) are built on first download; the published files carry their digest.
+    for artifact in (a for a in job["artifacts"] if a["sha256"] is not None):
         data = download(service.api_url, job, artifact["name"])
         assert hashlib.sha256(data).hexdigest() == artifact["sha256"]
 

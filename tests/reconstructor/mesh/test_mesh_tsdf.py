@@ -126,3 +126,26 @@ def test_small_components_are_dropped_and_indices_renumbered():
     assert only_largest.num_triangles == 800
     by_count = keep_large_components(mesh, max_clusters=50, min_triangles=19, min_fraction=0.0)
     assert by_count.num_triangles == 800
+
+
+def test_depth_view_selects_depth_masks_low_alpha_and_unmixes_background():
+    from g4splat.mesh.config import FusedDepth
+    from g4splat.mesh.extract import depth_view
+    from g4splat.mesh.surfel_render import SurfelRender
+
+    cam = room_cameras(n=1, width=4, height=2)[0]
+    alpha = np.array([[1.0, 0.5, 0.2, 0.0], [1.0, 1.0, 1.0, 1.0]], dtype=np.float32)
+    surface = np.array([0.2, 0.4, 0.6], dtype=np.float32)
+    background = (1.0, 1.0, 1.0)
+    rgb = alpha[..., None] * surface + (1 - alpha[..., None]) * np.asarray(background, dtype=np.float32)
+    render = SurfelRender(
+        rgb=rgb,
+        alpha=alpha,
+        depth_median=np.full((2, 4), 2.0, np.float32),
+        depth_expected=np.full((2, 4), 3.0, np.float32),
+    )
+    median = depth_view(render, cam, MeshConfig(min_alpha=0.4), background)
+    np.testing.assert_array_equal(median.depth[0], [2.0, 2.0, 0.0, 0.0])
+    np.testing.assert_allclose(median.rgb[0, :3], np.tile(surface, (3, 1)), atol=1e-5)
+    expected = depth_view(render, cam, MeshConfig(min_alpha=0.0, depth=FusedDepth.EXPECTED), background)
+    np.testing.assert_array_equal(expected.depth[1], 3.0)

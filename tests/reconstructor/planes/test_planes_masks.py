@@ -6,9 +6,10 @@ import numpy as np
 
 from g4splat.planes.config import NormalClusterConfig
 from g4splat.planes.kmeans import kmeans
-from g4splat.planes.plane_masks import NO_PLANE, cluster_normals, cut_by_instances, plane_masks
+from g4splat.planes.plane_masks import NO_PLANE, cluster_normals, cut_by_instances, filter_sizes, plane_masks
 
 H, W = 120, 160
+CONFIG = NormalClusterConfig()
 
 
 def unit(v):
@@ -50,10 +51,17 @@ def test_kmeans_is_seeded_and_finds_separated_clusters():
     assert len(kmeans(np.ones((10, 2)), 4, seed=0).centres) == 1, "no more clusters than distinct points"
 
 
+def test_filter_sizes_scale_with_the_image():
+    config = NormalClusterConfig()
+    assert filter_sizes((480, 640), config) == (3, 9)
+    assert filter_sizes((960, 1280), config) == (7, 18)
+    assert filter_sizes((120, 160), config) == (3, 9), "small images keep the sizes"
+
+
 def test_clusters_split_by_kmeans_are_merged_back_by_cosine():
     normals, regions = three_plane_normals()
     valid = np.isfinite(normals).all(-1)
-    labels, centres = cluster_normals(normals, valid, NormalClusterConfig(), seed=0)
+    labels, centres = cluster_normals(normals, valid, CONFIG, seed=0)
     # 8 k-means clusters over three directions (and the small patch, when among the 6 kept)
     # merge back into one group per direction: no two kept centres are parallel any more.
     assert len(centres) in (3, 4)
@@ -70,7 +78,7 @@ def test_clusters_split_by_kmeans_are_merged_back_by_cosine():
 def test_three_planes_are_found_and_the_small_patch_dropped():
     normals, regions = three_plane_normals()
     whole_image = np.ones((1, H, W), bool)
-    masks = plane_masks(normals, whole_image, NormalClusterConfig(), seed=0)
+    masks = plane_masks(normals, whole_image, CONFIG, seed=0)
     assert masks.count == 3
     assert masks.labels.dtype == np.int16
     for r, expected in enumerate([unit([0.7, 0, -0.7]), unit([-0.7, 0, -0.7]), unit([0, -1, -0.2])]):
@@ -81,7 +89,7 @@ def test_three_planes_are_found_and_the_small_patch_dropped():
     # The patch (under 1% of the image) is no plane; the median blur may round its corners.
     assert np.all(masks.labels[11:17, 11:17] == NO_PLANE)
     assert list(masks.areas) == sorted(masks.areas, reverse=True)
-    again = plane_masks(normals, whole_image, NormalClusterConfig(), seed=0)
+    again = plane_masks(normals, whole_image, CONFIG, seed=0)
     np.testing.assert_array_equal(masks.labels, again.labels)
 
 
@@ -90,7 +98,7 @@ def test_instance_masks_cut_a_normal_cluster_into_two_planes():
     # Two instances split the floor (one normal) into a left and a right surface.
     left = np.zeros((H, W), bool)
     left[:, : W // 2] = True
-    masks = plane_masks(normals, np.stack([left, ~left]), NormalClusterConfig(), seed=0)
+    masks = plane_masks(normals, np.stack([left, ~left]), CONFIG, seed=0)
     floor_labels = set(np.unique(masks.labels[regions == 2]).tolist()) - {NO_PLANE}
     assert len(floor_labels) == 2
     assert masks.count == 4

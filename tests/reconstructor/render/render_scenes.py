@@ -9,6 +9,7 @@ relative margin of any of them.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import torch
@@ -16,6 +17,7 @@ from torch import Tensor
 
 from g4splat.render import RasterConfig
 from g4splat.render.projection import project_surfels
+from g4splat.render.room_scene import room_surfels
 from g4splat.render.torch_backend import enumerate_pairs, evaluate_pairs
 
 
@@ -142,12 +144,30 @@ def threshold_margins(scene: Scene, config: RasterConfig, near: float = 0.01) ->
     }
 
 
-def clear_random_scene(seed: int, *args, margin: float = 1e-4, config: RasterConfig | None = None, **kwargs) -> Scene:
-    """`random_scene`, redrawn from derived seeds until every threshold margin exceeds `margin`."""
+def clear_scene(make: Callable[[int], Scene], seed: int, margin: float = 2e-5, config: RasterConfig | None = None) -> Scene:
+    """`make(seed')` for derived seeds until every threshold margin exceeds `margin`.
+
+    2e-5 is well above the float32 differences between the backends (exp rounding, products
+    against sums of logs: about 1e-6 relative) and far below any scale of the scene.
+    """
     config = config or RasterConfig()
     for attempt in range(50):
-        scene = random_scene(seed + 7919 * attempt, *args, **kwargs)
+        scene = make(seed + 7919 * attempt)
         margins = threshold_margins(scene, config)
         if margins and min(margins.values()) > margin:
             return scene
     raise AssertionError(f"no scene clear of the thresholds after 50 draws from seed {seed}")
+
+
+def clear_random_scene(seed: int, *args, margin: float = 2e-5, **kwargs) -> Scene:
+    """`random_scene` kept clear of the thresholds (see `clear_scene`)."""
+    return clear_scene(lambda s: random_scene(s, *args, **kwargs), seed, margin)
+
+
+def room_scene(seed: int, n: int = 1500, width: int = 64, height: int = 48, sh_degree: int = 2) -> Scene:
+    """`room_surfels` as a test Scene with SH colours (float32)."""
+    room = room_surfels(n, width, height, seed=seed % 100_000)
+    return Scene(
+        room.means, room.quats, room.scales, room.opacities, room.sh, None, None, sh_degree,
+        room.world_to_camera, room.K, room.width, room.height,
+    )  # fmt: skip

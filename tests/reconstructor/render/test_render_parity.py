@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import pytest
 import torch
-from render_scenes import Scene, clear_random_scene
+from render_scenes import Scene, clear_random_scene, clear_scene, room_scene
 
 from g4splat.render import RasterConfig, rasterize_surfels
-from g4splat.render.room_scene import room_surfels
 
 IMAGE_FIELDS = [
     "rgb", "alpha", "depth_expected", "depth_median", "normals_camera", "normals_world",
@@ -47,8 +46,10 @@ def assert_close_images(ref, got, atol: float = 1e-4) -> None:
         if a is None:
             assert b is None
             continue
-        # Expected depth is a ratio that amplifies float32 rounding where alpha is small.
-        scale = max(1.0, float(a.abs().max())) if name == "depth_expected" else 1.0
+        a, b = a.detach(), b.detach()
+        # Expected depth is a ratio that amplifies float32 rounding where alpha is small, and
+        # normals from depth normalise differences of nearly equal depths.
+        scale = {"depth_expected": max(1.0, float(a.abs().max())), "normals_from_depth": 10.0}.get(name, 1.0)
         err = float((a - b).abs().max())
         assert err <= atol * scale, f"{name}: max |torch - cpu| = {err:.3g}"
     assert torch.equal(ref.radii, got.radii)
@@ -80,21 +81,17 @@ def test_cpu_matches_torch_on_random_scenes(cpu_ext, seed, case):
     ref, ref_grads, ref_signal = grads_of(scene, "torch", seed)
     got, got_grads, got_signal = grads_of(scene, "cpu", seed)
 
-    assert float(ref.alpha.max()) > 0.5, "scene should cover the image"
+    assert float(ref.alpha.detach().max()) > 0.5, "scene should cover the image"
     assert_close_images(ref, got)
     assert_close_grads(ref_grads, got_grads, INPUT_NAMES[: len(ref_grads)])
     assert_close_grads([ref_signal], [got_signal], ["screen shift (densification signal)"])
 
 
 def test_cpu_matches_torch_on_room_scene(cpu_ext, seed):
-    room = room_surfels(1500, 64, 48, seed=seed % 1000)
-    scene = Scene(
-        room.means, room.quats, room.scales, room.opacities, room.sh, None, None, 2,
-        room.world_to_camera, room.K, room.width, room.height,
-    )  # fmt: skip
+    scene = clear_scene(room_scene, seed)
     ref, ref_grads, _ = grads_of(scene, "torch", seed)
     got, got_grads, _ = grads_of(scene, "cpu", seed)
-    assert float(ref.alpha.mean()) > 0.5
+    assert float(ref.alpha.detach().mean()) > 0.5
     assert_close_images(ref, got)
     assert_close_grads(ref_grads, got_grads, INPUT_NAMES[:5])
 

@@ -23,6 +23,11 @@ def test_synth_refuses_too_few_views(tmp_path, capsys):
     assert not (tmp_path / "s").exists()
 
 
+def test_synth_refuses_a_negative_seed(tmp_path, capsys):
+    assert main(["scene", "synth", "--out", str(tmp_path / "s"), "--seed", "-3"]) == 2
+    assert "seed" in capsys.readouterr().err
+
+
 def test_sheet_and_its_view_selection(tmp_path, capsys):
     root = tmp_path / "scene"
     argv = ["scene", "synth", "--out", str(root), "--seed", "4", "--kind", "bedroom"]

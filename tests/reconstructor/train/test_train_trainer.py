@@ -62,7 +62,8 @@ def initial_model(views: list[TrainView], points: np.ndarray, cams: list[Camera]
 
 
 def no_densify(**kw) -> TrainConfig:
-    return TrainConfig(iterations=50, history_interval=1, densify_from=1000, densify_until=1000, **kw)
+    settings = {"iterations": 50, "history_interval": 1, "densify_from": 1000, "densify_until": 1000}
+    return TrainConfig(**(settings | kw))
 
 
 def test_fit_reduces_the_rgb_loss_clearly(scene):
@@ -81,13 +82,13 @@ def test_fit_reduces_the_rgb_loss_clearly(scene):
 def test_training_is_reproducible_for_a_seed(scene):
     views, points, cams = scene
     cfg = TrainConfig(iterations=24, history_interval=6, densify_from=5, densify_until=20,
-                      densification_interval=5, densify_grad_threshold=1e-6, opacity_reset_interval=12,
+                      densification_interval=5, densify_grad_threshold=1e-6, opacity_reset_interval=15,
                       sh_increase_interval=8)  # fmt: skip
     a = train_surfels(initial_model(views, points, cams), views, cfg, seed=3, raster=TORCH)
     b = train_surfels(initial_model(views, points, cams), views, cfg, seed=3, raster=TORCH)
     c = train_surfels(initial_model(views, points, cams), views, cfg, seed=4, raster=TORCH)
     assert a.densifications and a.densifications[0].cloned + a.densifications[0].split > 0
-    assert a.model.num_surfels == b.model.num_surfels
+    assert a.model.num_surfels > 42 and a.model.num_surfels == b.model.num_surfels
     for name in SurfelModel.PARAMETER_NAMES:
         assert torch.equal(getattr(a.model, name), getattr(b.model, name)), name
     assert a.history == b.history

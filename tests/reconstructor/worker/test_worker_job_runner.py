@@ -118,9 +118,26 @@ def test_guarded_update_refuses_a_stale_attempt(store):
     assert guarded_update(store, job.id, holder, attempt, lambda r: r.evolve(progress=0.5))
     assert not guarded_update(store, job.id, holder, attempt + 1, lambda r: r.evolve(progress=0.9))
     assert not guarded_update(store, job.id, "someone-else", attempt, lambda r: r.evolve(progress=0.9))
+    # Expired but not taken over: still this attempt's (its heartbeat was only late).
     _expire_lease(store, job.id)
+    assert guarded_update(store, job.id, holder, attempt, lambda r: r.evolve(progress=0.6))
+    assert store.acquire_lease(job.id, "elsewhere:1:x", 30) == attempt + 1
     assert not guarded_update(store, job.id, holder, attempt, lambda r: r.evolve(progress=0.9))
-    assert store.require(job.id).progress == 0.5
+    assert store.require(job.id).progress == 0.6
+
+
+def test_a_late_heartbeat_does_not_lose_a_lease_nobody_took(store):
+    job = create_job(store)
+    counts = Counts()
+    slow = SlowStage("train", counts, seconds=1.0)
+    outcome = {}
+    thread = threading.Thread(target=lambda: outcome.setdefault("r", _run(store, job.id, [slow])))
+    thread.start()
+    assert slow.entered.wait(5)
+    _expire_lease(store, job.id)
+    thread.join(10)
+    assert outcome["r"].outcome is Outcome.SUCCEEDED
+    assert store.require(job.id).status is JobStatus.SUCCEEDED
 
 
 def test_a_job_that_keeps_killing_its_worker_fails_after_the_attempt_cap(store):

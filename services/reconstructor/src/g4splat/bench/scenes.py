@@ -8,6 +8,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from pydantic import ValidationError
+
 from g4splat.bench._output import emit
 from g4splat.errors import UserError
 from g4splat.synth.config import RoomKind, SynthConfig
@@ -42,7 +44,12 @@ def run(args: argparse.Namespace) -> int:
     from g4splat.synth.writer import write_scene
 
     kinds = _kinds(args.kinds)
-    config = SynthConfig(views=args.views, width=args.width, height=args.height)
+    if args.seed < 0:
+        raise UserError(f"--seed must be a non-negative integer, got {args.seed}")
+    try:
+        config = SynthConfig(views=args.views, width=args.width, height=args.height)
+    except ValidationError as err:
+        raise UserError(f"invalid scene options: {err.errors()[0]['msg']}") from None
     workers = min(os.cpu_count() or 1, 4)
     results = []
     for kind in kinds:

@@ -11,6 +11,7 @@ from typing import Any
 from g4splat_shared.enums import InpainterBackend, Method, Preset
 
 from g4splat.errors import UserError
+from g4splat.render import RasterBackend
 
 OUTPUTS = (
     "mesh.ply",
@@ -25,7 +26,6 @@ OUTPUTS = (
     "metrics.json",
     "manifest.json",
 )
-BACKENDS = ("cpu", "torch", "gsplat")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -38,7 +38,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Reconstruct SCENE into OUT (mesh, surfels, cameras, test renders, metrics). "
         "Rerunning with the same --out resumes: finished stages are skipped.",
     )
-    parser.add_argument("--input", required=True, type=Path, metavar="SCENE", help="scene folder")
+    parser.add_argument(
+        "--input", required=True, type=Path, metavar="SCENE", help="scene folder, photo folder, zip or video"
+    )
     parser.add_argument("--out", required=True, type=Path, metavar="OUT", help="output folder")
     parser.add_argument(
         "--method",
@@ -57,7 +59,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="generative backend (methods that inpaint)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of every random stage (default 0)")
-    parser.add_argument("--backend", choices=BACKENDS, help="rasterizer backend (default: the preset's)")
+    parser.add_argument(
+        "--backend",
+        choices=[b.value for b in RasterBackend],
+        help="rasterizer backend (default: the preset's)",
+    )
     parser.add_argument(
         "--set",
         action="append",
@@ -108,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         preset = Preset.PAPER if default_device() == "cuda" else Preset.CPU
     overrides = parse_overrides(args.set)
     if args.backend is not None:
-        if args.backend == "gsplat" and default_device() != "cuda":
+        if args.backend == RasterBackend.GSPLAT.value and default_device() != "cuda":
             raise UserError("--backend gsplat needs a CUDA GPU; use cpu or torch", code="no_gpu")
         overrides.setdefault("raster", {})["backend"] = args.backend
     manifest = run_reconstruction(

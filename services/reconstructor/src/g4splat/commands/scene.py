@@ -59,7 +59,7 @@ def run_synth(args: argparse.Namespace) -> int:
     config = _config(args)
     try:
         scene = generate_scene(RoomKind(args.kind), args.seed, config)
-    except RuntimeError as err:
+    except (ValueError, RuntimeError) as err:
         raise UserError(str(err), code="no_scene") from None
     workers = min(os.cpu_count() or 1, 4)
     with tqdm(total=config.views, desc="rendering", unit="view", file=sys.stderr) as bar:

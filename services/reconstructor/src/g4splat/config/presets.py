@@ -52,9 +52,13 @@ _POSES_TEST: dict[str, Any] = {"min_points": 20, "triangulation": {"max_num_feat
 _INGEST_CPU: dict[str, Any] = {"max_image_size": 960, "video": {"target_frames": 24}}
 _INGEST_TEST: dict[str, Any] = {"max_image_size": 320, "video": {"target_frames": 8}}
 
-# Planes: test fits fewer RANSAC hypotheses on fewer points; the masks' thresholds are
-# fractions of the image and need no change.
-_PLANES_TEST: dict[str, Any] = {"fit": {"trials": 200, "max_points": 5000}, "merge": {"points_per_view": 5000}}
+# Planes: test works on 160 px images and fits fewer RANSAC hypotheses on fewer points; the
+# masks' sizes scale with the image and need no change.
+_PLANES_TEST: dict[str, Any] = {
+    "resolution": 160,
+    "fit": {"trials": 200, "max_points": 5000},
+    "merge": {"points_per_view": 5000},
+}
 
 # Geometry front-end budgets. cpu: stereo at 320 px with 64 planes, charts at 128 px for 300
 # iterations (MAtCha: 512 px, 1000 iterations); test: seconds on tiny images.

@@ -117,10 +117,11 @@ def fit_scale_shift(
 ) -> ScaleShift:
     """Robust (scale, shift) with scale * disparity + shift ~ target_disparity.
 
-    Each round solves the weighted least squares with residuals relative to the target, then
-    keeps the (1 - trim_fraction) share of all points with the smallest residuals for the next
-    round; the last round fits the inliers (relative error <= inlier_threshold) when there are
-    enough of them.
+    The start is the Theil-Sen line (median of pairwise slopes; robust to 29% outliers, where
+    plain least squares can be dragged to a flat line). Each round then keeps the
+    (1 - trim_fraction) share of points with the smallest relative residual and solves the
+    weighted least squares on them, with residuals relative to the target; the last fit uses
+    the inliers (relative error <= inlier_threshold) when there are enough of them.
 
     Args:
         disparity: [M] estimate in disparity space.
@@ -151,10 +152,9 @@ def fit_scale_shift(
     def relative(s: float, b: float) -> np.ndarray:
         return np.abs(s * x + b - y) / y
 
-    keep = np.ones(len(x), dtype=bool)
     keep_count = max(config.min_points, int(np.ceil((1.0 - config.trim_fraction) * len(x))))
-    scale, shift = solve(keep)
-    for _ in range(config.iterations - 1):
+    scale, shift = _theil_sen(x, y)
+    for _ in range(config.iterations):
         order = np.argsort(relative(scale, shift))
         keep = np.zeros(len(x), dtype=bool)
         keep[order[:keep_count]] = True
@@ -171,6 +171,22 @@ def fit_scale_shift(
         inliers=int(inliers.sum()),
         median_relative_error=float(np.median(depth_error[inliers])) if inliers.any() else float("nan"),
     )
+
+
+_THEIL_SEN_SAMPLES = 300
+"""Theil-Sen looks at all pairs of at most this many points (evenly spread in x order)."""
+
+
+def _theil_sen(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """(slope, intercept): the median pairwise slope and the median residual intercept."""
+    order = np.argsort(x)
+    pick = order[np.unique(np.linspace(0, len(x) - 1, min(len(x), _THEIL_SEN_SAMPLES)).round().astype(int))]
+    xs, ys = x[pick], y[pick]
+    i, j = np.triu_indices(len(xs), k=1)
+    dx = xs[j] - xs[i]
+    apart = np.abs(dx) > 1e-12 * max(1.0, float(np.abs(xs).max()))
+    slope = float(np.median((ys[j] - ys[i])[apart] / dx[apart]))
+    return slope, float(np.median(y - slope * x))
 
 
 def align_estimate(estimate: DepthEstimate, points: PointsInView, config: AlignmentConfig) -> AlignedDepth:

@@ -34,11 +34,23 @@ class ExtractedMesh:
         }
 
 
-def depth_view(render: SurfelRender, camera: Camera, config: MeshConfig) -> DepthView:
-    """The depth `config.depth` selects, blanked where alpha < `config.min_alpha`."""
+def depth_view(
+    render: SurfelRender,
+    camera: Camera,
+    config: MeshConfig,
+    background: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> DepthView:
+    """The depth `config.depth` selects, blanked where alpha < `config.min_alpha`, and the
+    surface colour: the render with the background taken out and divided by alpha, so that a
+    half-transparent surface is not fused darker (or lighter) than it is. 2DGS fuses the
+    composited colour; where alpha is near 1 the two agree.
+    """
     depth = render.depth_median if config.depth is FusedDepth.MEDIAN else render.depth_expected
     depth = np.where(render.alpha >= config.min_alpha, depth, 0.0).astype(np.float32)
-    return DepthView(camera=camera, depth=depth, rgb=render.rgb)
+    alpha = render.alpha[..., None]
+    behind = (1.0 - alpha) * np.asarray(background, dtype=np.float32)
+    surface = (render.rgb - behind) / np.maximum(alpha, 1e-6)
+    return DepthView(camera=camera, depth=depth, rgb=np.clip(surface, 0.0, 1.0))
 
 
 def extract_mesh(views: Sequence[DepthView], config: MeshConfig) -> ExtractedMesh:

@@ -48,7 +48,7 @@ class MeshStage:
                 background=train.background,
                 device=ctx.config.device,
             )
-            depth_views.append(depth_view(render, camera, config))
+            depth_views.append(depth_view(render, camera, config, train.background))
         ctx.report(0.6, "TSDF fusion")
         try:
             result = extract_mesh(depth_views, config)

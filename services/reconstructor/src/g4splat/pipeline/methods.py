@@ -47,9 +47,21 @@ def _matcha_stages() -> list[Stage]:
     return [*stages[:at], DepthInitStage(), ChartsStage(), *stages[at:]]
 
 
+def _pm_stages() -> list[Stage]:
+    """MAtCha plus G4Splat's plane modelling (the paper's "PM" ablation row): plane-aware depth
+    supervises training instead of the chart depth."""
+    from g4splat.charts.stage import ChartsStage
+    from g4splat.planes.stage import PlanesStage
+
+    stages = _matcha_stages()
+    at = next(i for i, s in enumerate(stages) if isinstance(s, ChartsStage)) + 1
+    return [*stages[:at], PlanesStage(), *stages[at:]]
+
+
 METHOD_STAGES: dict[Method, Callable[[], list[Stage]]] = {
     Method.TWO_DGS: _two_dgs_stages,
     Method.MATCHA: _matcha_stages,
+    Method.PM: _pm_stages,
 }
 
 # The methods with the generative loop (the paper's GP rows): they take an inpainter.

@@ -55,10 +55,19 @@ class NormalClusterConfig(BaseModel):
     median_blur: int = Field(
         3,
         ge=1,
-        description="Side of the median filter applied to each cluster mask (code: 3; the released "
-        "code computes the blurred mask but thresholds the unblurred one).",
+        description="Side of the median filter applied to each cluster mask, in pixels at "
+        "reference_side (code: 3; the released code computes the blurred mask but thresholds "
+        "the unblurred one).",
     )
-    opening: int = Field(9, ge=1, description="Side of the square morphological opening (code: 9x9).")
+    opening: int = Field(
+        9, ge=1, description="Side of the square morphological opening, in pixels at reference_side (code: 9x9)."
+    )
+    reference_side: int = Field(
+        640,
+        ge=1,
+        description="Filter sizes are given for images whose longer side is this (the 640x480 "
+        "frames G4Splat works on); larger images scale them up, smaller ones keep them.",
+    )
     min_plane_fraction: float = Field(
         0.01,
         gt=0.0,
@@ -246,6 +255,12 @@ class PlanesConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+    resolution: int = Field(
+        640,
+        ge=16,
+        description="Masks, fits and plane-aware depth are computed with the image's longer side "
+        "at most this (G4Splat: its 640x480 inputs); the charts are resampled to it.",
+    )
     segmentation: SegmentationBackend = Field(
         SegmentationBackend.SUPERPIXEL, description="Instance masks that cut normal clusters (see SegmentationBackend)."
     )

@@ -91,5 +91,10 @@ def load_plane_depths(out_dir: Path) -> dict[str, ViewPlaneDepth]:
     return {entry["name"]: load_view(out_dir, entry["name"]) for entry in doc["views"]}
 
 
+def planes_published(out_dir: Path) -> bool:
+    """Whether the planes stage published plane-aware depth in `out_dir`."""
+    return (Path(out_dir) / PLANES_DIR / INDEX_FILE).is_file()
+
+
 def membership_path(out_dir: Path) -> Path:
     return Path(out_dir) / PLANES_DIR / MEMBERSHIP_FILE

@@ -105,20 +105,32 @@ def cluster_normals(
     return labels, merged
 
 
+def filter_sizes(shape: tuple[int, int], config: NormalClusterConfig) -> tuple[int, int]:
+    """(median blur side (odd), opening side) for an image of `shape`: the configured sizes,
+    scaled up by its longer side / `config.reference_side` when that exceeds 1. Smaller images
+    keep them: a thinner opening lets slivers along creases through as planes."""
+    scale = max(1.0, max(shape) / config.reference_side)
+    blur = max(1, round(config.median_blur * scale))
+    return blur + (blur % 2 == 0), max(1, round(config.opening * scale))
+
+
 def clean_components(mask: np.ndarray, config: NormalClusterConfig, min_pixels: int) -> list[np.ndarray]:
     """The 8-connected components of one cluster mask, cleaned.
 
-    Median blur, binarise, square opening, then components of at least `min_pixels`.
+    Median blur, binarise, square opening (filter sizes scaled by `filter_sizes`), then
+    components of at least `min_pixels`.
 
     Args:
         mask: [H, W] bool.
     Returns:
         [H, W] bool masks, largest first.
     """
+    blur, opening = filter_sizes(mask.shape, config)
     image = mask.astype(np.uint8) * 255
-    image = cv2.medianBlur(image, config.median_blur)
+    if blur > 1:
+        image = cv2.medianBlur(image, blur)
     binary = (image > 127).astype(np.uint8)
-    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (config.opening, config.opening))
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (opening, opening))
     binary = cv2.morphologyEx(binary, cv2.MORPH_OPEN, kernel)
     count, components, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
     sizes = stats[1:, cv2.CC_STAT_AREA]

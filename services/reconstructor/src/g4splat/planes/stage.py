@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 from g4splat_shared.scene_io import read_rgb
+from PIL import Image
 
 from g4splat.pipeline.context import JobContext
 from g4splat.planes import export
@@ -36,31 +37,70 @@ def scene_unit_scale(scene_dir: Path, views: Sequence[PlaneView], assumed_view_d
     return float(np.median(depths)) / assumed_view_depth if len(depths) else 1.0
 
 
-def load_plane_views(out_dir: Path) -> tuple[list[PlaneView], dict[str, np.ndarray]]:
-    """The training views with their charts and initial depth, and each view's chart curvature."""
-    from g4splat.charts.files import ChartSet
-    from g4splat.depth_init.files import InitialDepths
+def _resized_image(path: Path, width: int, height: int) -> np.ndarray:
+    image = read_rgb(path)
+    if image.shape[:2] == (height, width):
+        return image
+    return np.asarray(Image.fromarray(image).resize((width, height), Image.BILINEAR))
 
-    views = PosedViews.load(out_dir)
+
+def _resized_maps(chart: Any, width: int, height: int) -> tuple[np.ndarray, ...]:
+    """A chart's (depth, normals, curvature, visibility) at [height, width]: depth in inverse
+    depth over valid pixels, normals bilinearly and renormalised, the others nearest."""
+    import torch
+    import torch.nn.functional as F
+
+    from g4splat.depth_init.resample import resample_depth
+
+    depth, _ = resample_depth(torch.from_numpy(chart.depth).float(), torch.ones(chart.depth.shape), width, height)
+    normals = torch.from_numpy(np.nan_to_num(chart.normals)).float().permute(2, 0, 1)[None]
+    normals = F.interpolate(normals, size=(height, width), mode="bilinear", align_corners=False)[0].permute(1, 2, 0)
+    normals = F.normalize(normals, dim=-1).numpy()
+    normals[np.linalg.norm(normals, axis=-1) < 0.5] = np.nan
+    rows = np.minimum((np.arange(height) + 0.5) * chart.depth.shape[0] / height, chart.depth.shape[0] - 1).astype(int)
+    cols = np.minimum((np.arange(width) + 0.5) * chart.depth.shape[1] / width, chart.depth.shape[1] - 1).astype(int)
+    nearest = np.ix_(rows, cols)
+    return depth.numpy(), normals.astype(np.float32), chart.curvature[nearest], chart.visibility[nearest]
+
+
+def load_plane_views(out_dir: Path, resolution: int) -> tuple[list[PlaneView], dict[str, np.ndarray]]:
+    """The charted training views at the planes' resolution, and each view's chart curvature.
+
+    Each view's camera is its input camera with the longer side at most `resolution`; images,
+    charts and initial depths are resampled to it. `visible_views` is the chart's visibility
+    count plus the view itself.
+    """
+    import torch
+
+    from g4splat.charts.chart_set import ChartSet
+    from g4splat.depth_init.files import InitialDepths
+    from g4splat.depth_init.resample import longer_side_size, resample_depth
+
+    posed = {v.name: v for v in PosedViews.load(out_dir).train}
     charts = ChartSet.load(out_dir)
     initial = InitialDepths.load(out_dir)
-    out, curvature = [], {}
-    for view in views.train:
-        chart = charts.by_name(view.name)
-        known = np.isfinite(chart.depth) & (chart.depth > 0)
-        out.append(
+    views, curvature = [], {}
+    for chart in charts.charts:
+        source = posed[chart.name]
+        width, height = longer_side_size(source.camera.width, source.camera.height, resolution)
+        cam = source.camera.resized(width, height)
+        depth, normals, chart_curvature, visibility = _resized_maps(chart, width, height)
+        start = torch.from_numpy(initial.by_name(chart.name).aligned.depth)
+        initial_depth, _ = resample_depth(start, torch.ones_like(start), width, height)
+        known = np.isfinite(depth) & (depth > 0)
+        views.append(
             PlaneView(
-                name=view.name,
-                camera=view.camera,
-                image=read_rgb(view.image_path),
-                depth=chart.depth,
-                normals=chart.normals,
-                visible_views=np.where(known, chart.visibility + 1, 0),
-                initial_depth=initial.by_name(view.name).aligned.depth,
+                name=chart.name,
+                camera=cam,
+                image=_resized_image(source.image_path, width, height),
+                depth=depth,
+                normals=normals,
+                visible_views=np.where(known, visibility + 1, 0),
+                initial_depth=initial_depth.numpy(),
             )
         )
-        curvature[view.name] = chart.mean_curvature
-    return out, curvature
+        curvature[chart.name] = chart_curvature
+    return views, curvature
 
 
 class PlanesStage:
@@ -68,7 +108,7 @@ class PlanesStage:
 
     def run(self, ctx: JobContext) -> dict[str, Any]:
         config: PlanesConfig = ctx.config.planes
-        views, chart_curvature = load_plane_views(ctx.out_dir)
+        views, chart_curvature = load_plane_views(ctx.out_dir, config.resolution)
         unit_scale = scene_unit_scale(ctx.scene_dir, views, config.assumed_view_depth)
         segmenter = make_segmenter(config, ctx.config.device)
         masks = {}

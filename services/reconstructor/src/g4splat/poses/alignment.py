@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 
@@ -62,18 +63,51 @@ class PoseErrors:
     alignment: Similarity
 
 
+class RotationFrom(str, Enum):
+    """What fixes the rotation of the alignment.
+
+    CENTERS: Umeyama on the camera centres alone (ill-conditioned when the centres lie close
+    to a line or a plane, as on a walk at constant height). ORIENTATIONS: the rotation that best
+    maps the estimated camera orientations onto the reference ones (chordal mean), then scale
+    and translation from the centres.
+    """
+
+    CENTERS = "centers"
+    ORIENTATIONS = "orientations"
+
+
+def _centers(w2c: np.ndarray) -> np.ndarray:
+    return -np.einsum("nji,nj->ni", w2c[:, :3, :3], w2c[:, :3, 3])
+
+
+def _orientation_similarity(est: np.ndarray, ref: np.ndarray) -> Similarity:
+    # Aligned world-to-camera rotations are R_est @ S^T; S = mean of R_ref^T R_est, on SO(3).
+    U, _, Vt = np.linalg.svd(np.einsum("nji,njk->ik", ref[:, :3, :3], est[:, :3, :3]))
+    D = np.eye(3)
+    D[2, 2] = np.sign(np.linalg.det(U @ Vt))
+    R = U @ D @ Vt
+    a, b = _centers(est), _centers(ref)
+    a0, b0 = a - a.mean(axis=0), b - b.mean(axis=0)
+    scale = float(np.einsum("ij,ij->", a0 @ R.T, b0) / (a0**2).sum())
+    return Similarity(scale=scale, R=R, t=b.mean(axis=0) - scale * R @ a.mean(axis=0))
+
+
 def pose_errors(
-    estimated_w2c: np.ndarray, reference_w2c: np.ndarray
+    estimated_w2c: np.ndarray, reference_w2c: np.ndarray, rotation_from: RotationFrom = RotationFrom.CENTERS
 ) -> PoseErrors:
-    """Align estimated camera centres to the reference ones (Umeyama), then compare.
+    """Align the estimated cameras to the reference ones by a similarity, then compare.
 
     Args:
-        estimated_w2c, reference_w2c: [N, 4, 4] world-to-camera transforms of the same cameras.
+        estimated_w2c, reference_w2c: [N, 4, 4] world-to-camera transforms of the same cameras,
+            N >= 3.
+        rotation_from: how the alignment's rotation is found (see `RotationFrom`).
     """
     est, ref = np.asarray(estimated_w2c, dtype=np.float64), np.asarray(reference_w2c, dtype=np.float64)
-    centers_est = -np.einsum("nji,nj->ni", est[:, :3, :3], est[:, :3, 3])
-    centers_ref = -np.einsum("nji,nj->ni", ref[:, :3, :3], ref[:, :3, 3])
-    sim = umeyama(centers_est, centers_ref)
+    centers_est, centers_ref = _centers(est), _centers(ref)
+    if rotation_from is RotationFrom.CENTERS:
+        sim = umeyama(centers_est, centers_ref)
+    else:
+        sim = _orientation_similarity(est, ref)
     # An aligned camera's world-to-camera rotation is R_est @ sim.R^T.
     relative = ref[:, :3, :3] @ np.swapaxes(est[:, :3, :3] @ sim.R.T, -1, -2)
     return PoseErrors(

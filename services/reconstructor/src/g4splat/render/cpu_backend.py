@@ -26,6 +26,7 @@ from g4splat.render.raster_config import RasterConfig
 
 _SOURCE = Path(__file__).resolve().parent / "csrc" / "rasterize_cpu.cpp"
 _NAME = "g4splat_raster_cpu"
+_STALE_LOCK_SECONDS = 15 * 60
 
 _lock = threading.Lock()
 _extension: ModuleType | None = None
@@ -74,6 +75,7 @@ def load_extension(verbose: bool = False) -> ModuleType:
 
             build_dir = _build_dir()
             build_dir.mkdir(parents=True, exist_ok=True)
+            _remove_stale_lock(build_dir)
             _extension = load(
                 name=_NAME,
                 sources=[str(_SOURCE)],
@@ -91,6 +93,18 @@ def load_extension(verbose: bool = False) -> ModuleType:
             )
             raise CpuBackendUnavailable(_build_error) from exc
         return _extension
+
+
+def _remove_stale_lock(build_dir: Path) -> None:
+    # torch's build lock has no owner check: a build killed midway leaves it behind and every
+    # later process would wait on it forever. A build takes a few minutes at most.
+    lock = build_dir / "lock"
+    try:
+        age = time.time() - lock.stat().st_mtime
+    except FileNotFoundError:
+        return
+    if age > _STALE_LOCK_SECONDS:
+        lock.unlink(missing_ok=True)
 
 
 def has_cpu_backend() -> bool:

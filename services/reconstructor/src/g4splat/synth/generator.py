@@ -20,7 +20,7 @@ class SynthScene:
     """A generated scene.
 
     Attributes:
-        kind, seed: what produced it (the same pair always gives the same scene).
+        kind, seed, config: what produced it (the same three always give the same scene).
         layout: room, furniture, mesh and materials (world frame: z up, metres).
         cameras: the views along the path, named 0000.png, 0001.png, ...
         splits: training views per size and the shared test views (indices into cameras).
@@ -59,9 +59,12 @@ def generate_scene(
     """Build the scene of `kind` and `seed`: layout, lights, camera path and splits.
 
     Raises:
+        ValueError: a negative seed.
         RuntimeError: when no camera path keeps its clearance within `config.path_attempts`.
     """
     kind = RoomKind(kind)
+    if seed < 0:
+        raise ValueError(f"the seed must be a non-negative integer, got {seed}")
     config = config or SynthConfig()
     layout_seed, camera_seed = np.random.SeedSequence([seed, list(RoomKind).index(kind)]).spawn(2)
     layout = build_layout(kind, np.random.default_rng(layout_seed), config)

@@ -1,7 +1,8 @@
 """Stage `train`: initial surfels from the sparse points, fitted to the training views.
 
 When the charts stage ran (`work/charts/`), the chart depths and normals supervise the views
-through the MAtCha structure loss.
+through the MAtCha structure loss; when the planes stage ran too (`work/planes/`), its
+plane-aware depths and normals supervise them instead (G4Splat's `pm` rows).
 
 Saves the trained surfels to `work/train/surfels.pt` (atomic) and the loss history to
 `work/train/history.json`.
@@ -20,6 +21,7 @@ from g4splat_shared.scene_io import read_rgb
 from g4splat.charts.chart_set import ChartSet
 from g4splat.mesh.surfel_render import torch_device
 from g4splat.pipeline.context import JobContext
+from g4splat.planes.files import planes_published
 from g4splat.poses.points_file import read_points
 from g4splat.poses.views import PosedViews
 
@@ -56,7 +58,11 @@ class TrainStage:
             image = torch.from_numpy(read_rgb(view.image_path).astype(np.float32) / 255.0)
             full = TrainView(camera=view.camera, image=image, name=view.name)
             train_views.append(resize_view(full, config.downscale))
-        if ChartSet.exists(ctx.out_dir):
+        if planes_published(ctx.out_dir):
+            from g4splat.planes.supervision import with_plane_supervision
+
+            train_views = with_plane_supervision(train_views, ctx.out_dir)
+        elif ChartSet.exists(ctx.out_dir):
             from g4splat.charts.supervision import with_chart_supervision
 
             train_views = with_chart_supervision(train_views, ChartSet.load(ctx.out_dir))

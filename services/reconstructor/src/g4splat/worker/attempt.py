@@ -12,7 +12,7 @@ from g4splat_shared.enums import StageStatus
 from g4splat_shared.events import JobEvent, JobEventType
 from g4splat_shared.jobs import JobRecord, StageTiming, utc_now
 
-from g4splat.worker.lease import guarded_update
+from g4splat.worker.lease import guarded_update, lease_is
 
 RESUMED_NOTE = "already done (resumed)"
 
@@ -26,8 +26,9 @@ class EventPublisher(Protocol):
 class AttemptGuard:
     """The pipeline's `is_canceled`: true once a cancel is requested or the lease is lost.
 
-    Reads the record at most every `poll_s`; `lost` is shared with the heartbeat and the
-    progress sink, which set it when the store refuses them.
+    Reads the record at most every `poll_s`: the lease is lost once the record names another
+    attempt (or the job is gone). `lost` is shared with the heartbeat and the progress sink,
+    which set it when the store refuses them.
     """
 
     def __init__(self, store: JobStore, job_id: str, holder: str, attempt: int, lost: threading.Event, poll_s: float):
@@ -45,7 +46,7 @@ class AttemptGuard:
             return False
         self._last_poll = now
         record = self.store.get(self.job_id)
-        if record is None or not self.store.holds_lease(self.job_id, self.holder, self.attempt):
+        if record is None or not lease_is(record.lease, self.holder, self.attempt):
             self.lost.set()
             return True
         self.cancel_requested = record.cancel_requested

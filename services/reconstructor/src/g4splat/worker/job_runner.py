@@ -3,9 +3,10 @@
 Delivery is at least once, so a delivery may find the job finished, running elsewhere, or
 abandoned by a dead worker. One attempt at a time holds the lease in the job record, and every
 write an attempt makes to the record goes through `guarded_update`, which applies it only while
-the attempt still holds an unexpired lease, in the same locked read-modify-write. An attempt
+the record's lease is still this attempt's, in the same locked read-modify-write. An attempt
 that loses its lease (it stalled past the TTL and another took over, or the job was deleted)
-stops at the pipeline's next check and writes nothing more.
+stops at the pipeline's next check and writes nothing more: not its progress, not its status,
+not its artifacts.
 
 Checkpoints belong to the pipeline: its stages publish their outputs atomically and leave done
 markers, so the next attempt resumes at the first unfinished stage. Artifacts are published by
@@ -35,6 +36,7 @@ from g4splat.worker.lease import (
     LeaseHeartbeat,
     guarded_update,
     lease_abandoned,
+    lease_is,
     new_holder,
     take_over_dead_local_holder,
 )
@@ -221,7 +223,9 @@ class _Finisher:
 
     def __call__(self, status: JobStatus, error: JobError | None = None) -> RunOutcome:
         lost = RunOutcome(self.job_id, Outcome.LEASE_LOST, self.attempt)
-        if not self.store.holds_lease(self.job_id, self.holder, self.attempt):
+        # Checked before hashing the outputs, and again in the locked write that publishes them.
+        current = self.store.get(self.job_id)
+        if current is None or not lease_is(current.lease, self.holder, self.attempt):
             return lost
         succeeded = status is JobStatus.SUCCEEDED
         artifacts = describe_artifacts(self.store.out_dir(self.job_id)) if succeeded else []

@@ -63,19 +63,25 @@ def lease_abandoned(lease: Lease | None, now: datetime) -> bool:
     return lease is None or lease.expires_at <= now or holder_is_dead_here(lease.holder)
 
 
+def lease_is(lease: Lease | None, holder: str, attempt: int) -> bool:
+    """Whether `lease` is the one of (holder, attempt)."""
+    return lease is not None and lease.holder == holder and lease.attempt == attempt
+
+
 def guarded_update(
     store: JobStore, job_id: str, holder: str, attempt: int, change: Callable[[JobRecord], JobRecord]
 ) -> bool:
-    """Apply `change` to the record only if (holder, attempt) holds an unexpired lease.
+    """Apply `change` to the record only while its lease is still (holder, attempt)'s.
 
     The check and the write happen under the record's lock, so a stale attempt can never
-    overwrite what the attempt that took over wrote. Returns whether the change was applied.
+    overwrite what the attempt that took over wrote: taking over bumps the attempt number. A
+    lease that expired without anyone taking over (the heartbeat was starved) is still this
+    attempt's; the heartbeat renews it. Returns whether the change was applied.
     """
     applied: list[bool] = []
 
     def apply(record: JobRecord) -> JobRecord:
-        lease = record.lease
-        if lease is None or (lease.holder, lease.attempt) != (holder, attempt) or lease.expires_at <= utc_now():
+        if not lease_is(record.lease, holder, attempt):
             return record
         applied.append(True)
         return change(record)

@@ -32,14 +32,107 @@ struct Constants {
     double near;
 };
 
+// Relative and absolute widening of the cutoff rho <= r^2 used to skip work. At the widened
+// cutoff alpha is at least 5e-4 (relative) below alpha_min, far beyond float rounding, so
+// skipping there never changes a result (the torch reference evaluates every pair).
+constexpr double kCutoffSlackRel = 1e-2;
+constexpr double kCutoffSlackAbs = 1e-3;
+// Row spans come from the inverse ray transform; beyond this condition number they are not
+// trusted and whole box rows are evaluated.
+constexpr double kMaxSpanCondition = 1e4;
+
 // One surfel as the compositor reads it, packed in depth order for locality.
 template <typename T>
 struct Surfel {
     T m[9];  // ray transform rows m_u, m_v, m_w
     T mx, my;  // low-pass centre
     T opacity;
+    T rho_skip;  // pairs with rho above this have alpha < alpha_min
     int32_t x0, y0, x1, y1;  // inclusive pixel box
+    // Pixel-space conic of the widened cutoff disk, p^T C p <= 0 inside (C00, C01, C02, C11,
+    // C12, C22), and the squared radius of the widened low-pass disk.
+    double conic[6];
+    double lowpass_sq;
+    bool has_conic;
 };
+
+// Pixels [x_lo, x_hi] of row y that can hold a pair with alpha >= alpha_min, clipped to
+// [x_min, x_max]; returns false when the row has none.
+template <typename T>
+inline bool row_span(const Surfel<T>& s, int64_t y, int64_t x_min, int64_t x_max, int64_t& x_lo, int64_t& x_hi) {
+    if (!s.has_conic) {
+        x_lo = x_min;
+        x_hi = x_max;
+        return x_lo <= x_hi;
+    }
+    double lo = std::numeric_limits<double>::infinity();
+    double hi = -lo;
+    const double fy = static_cast<double>(y);
+    const double* c = s.conic;
+    const double a = c[0];
+    const double b = 2.0 * (c[1] * fy + c[2]);
+    const double k = c[3] * fy * fy + 2.0 * c[4] * fy + c[5];
+    const double disc = b * b - 4.0 * a * k;
+    if (disc >= 0.0) {
+        const double root = std::sqrt(disc);
+        lo = (-b - root) / (2.0 * a);
+        hi = (-b + root) / (2.0 * a);
+    }
+    const double dy = fy - static_cast<double>(s.my);
+    const double rest = s.lowpass_sq - dy * dy;
+    if (rest >= 0.0) {
+        const double half = std::sqrt(rest);
+        lo = std::min(lo, static_cast<double>(s.mx) - half);
+        hi = std::max(hi, static_cast<double>(s.mx) + half);
+    }
+    if (!(lo <= hi)) {
+        return false;
+    }
+    x_lo = std::max<int64_t>(x_min, static_cast<int64_t>(std::floor(std::max(lo, -1.0))));
+    x_hi = std::min<int64_t>(x_max, static_cast<int64_t>(std::ceil(std::min(hi, 1e9))));
+    return x_lo <= x_hi;
+}
+
+// Fills the row-span conic: C = M^-T diag(1, 1, -r^2) M^-1 for the widened cutoff r^2.
+template <typename T>
+void set_conic(Surfel<T>& s, double rho_skip, double lowpass_var) {
+    double m[9];
+    for (int k = 0; k < 9; ++k) {
+        m[k] = static_cast<double>(s.m[k]);
+    }
+    s.lowpass_sq = rho_skip * lowpass_var;
+    s.has_conic = false;
+    // The widened disk must stay in front of the camera for its image to be an ellipse.
+    if (!(m[8] > 0.0 && m[8] * m[8] > rho_skip * (m[6] * m[6] + m[7] * m[7]))) {
+        return;
+    }
+    const double inv[9] = {
+        m[4] * m[8] - m[5] * m[7], m[2] * m[7] - m[1] * m[8], m[1] * m[5] - m[2] * m[4],
+        m[5] * m[6] - m[3] * m[8], m[0] * m[8] - m[2] * m[6], m[2] * m[3] - m[0] * m[5],
+        m[3] * m[7] - m[4] * m[6], m[1] * m[6] - m[0] * m[7], m[0] * m[4] - m[1] * m[3],
+    };  // adjugate; the determinant's scale cancels in the conic's sign and roots
+    double norm_m = 0.0, norm_inv = 0.0;
+    for (int k = 0; k < 9; ++k) {
+        norm_m += m[k] * m[k];
+        norm_inv += inv[k] * inv[k];
+    }
+    const double det = m[0] * inv[0] + m[1] * inv[3] + m[2] * inv[6];
+    if (det == 0.0 || std::sqrt(norm_m * norm_inv) / std::abs(det) > kMaxSpanCondition) {
+        return;
+    }
+    // Rows of M^-1 (up to the scale det): q = M^-1 p has components r_k . p.
+    const double* r0 = inv;
+    const double* r1 = inv + 3;
+    const double* r2 = inv + 6;
+    auto entry = [&](int i, int j) { return r0[i] * r0[j] + r1[i] * r1[j] - rho_skip * r2[i] * r2[j]; };
+    s.conic[0] = entry(0, 0);
+    s.conic[1] = entry(0, 1);
+    s.conic[2] = entry(0, 2);
+    s.conic[3] = entry(1, 1);
+    s.conic[4] = entry(1, 2);
+    s.conic[5] = entry(2, 2);
+    s.has_conic = s.conic[0] > 0.0;
+}
 
 template <typename T>
 struct PairEval {
@@ -76,6 +169,9 @@ inline bool eval_pair(const Surfel<T>& s, T x, T y, T alpha_min, T alpha_max, T 
     const T rho2 = inv_sq * (dx * dx + dy * dy);
     p.use3d = rho3 <= rho2;
     const T rho = p.use3d ? rho3 : rho2;
+    if (rho > s.rho_skip) {
+        return false;
+    }
     p.G = std::exp(T(-0.5) * rho);
     const T raw = s.opacity * p.G;
     p.clamped = raw > alpha_max;
@@ -127,7 +223,8 @@ std::vector<Surfel<T>> pack_surfels(
     const torch::Tensor& means2d,
     const torch::Tensor& transforms,
     const torch::Tensor& opacities,
-    const torch::Tensor& rects) {
+    const torch::Tensor& rects,
+    const Constants& k) {
     const int64_t v = order.size(0);
     const int32_t* ord = order.data_ptr<int32_t>();
     const T* mu = means2d.data_ptr<T>();
@@ -148,6 +245,10 @@ std::vector<Surfel<T>> pack_surfels(
         s.y0 = rc[g * 4 + 1];
         s.x1 = rc[g * 4 + 2];
         s.y1 = rc[g * 4 + 3];
+        const double r_sq = 2.0 * std::log(std::max(static_cast<double>(s.opacity), 1e-30) / k.alpha_min);
+        const double rho_skip = std::max(r_sq, 0.0) * (1.0 + kCutoffSlackRel) + kCutoffSlackAbs;
+        s.rho_skip = static_cast<T>(rho_skip);
+        set_conic(s, rho_skip, 1.0 / k.lowpass_inv_sq);
     }
     return packed;
 }
@@ -298,7 +399,11 @@ void forward_impl(
                 const int64_t ya = std::max<int64_t>(s.y0, py0), yb = std::min<int64_t>(s.y1, py1);
                 const int64_t xa = std::max<int64_t>(s.x0, px0), xb = std::min<int64_t>(s.x1, px1);
                 for (int64_t y = ya; y <= yb; ++y) {
-                    for (int64_t x = xa; x <= xb; ++x) {
+                    int64_t x_lo, x_hi;
+                    if (!row_span(s, y, xa, xb, x_lo, x_hi)) {
+                        continue;
+                    }
+                    for (int64_t x = x_lo; x <= x_hi; ++x) {
                         const int64_t li = (y - py0) * tw + (x - px0);
                         if (done[li]) {
                             continue;
@@ -400,7 +505,7 @@ std::vector<torch::Tensor> forward(
     auto index = allocate({height, width, kIndexFields}, torch::TensorOptions().dtype(torch::kInt32), poison);
 
     AT_DISPATCH_FLOATING_TYPES(means2d.scalar_type(), "g4splat_raster_forward", [&] {
-        const auto surfels = pack_surfels<scalar_t>(order, means2d, transforms, opacities, rects);
+        const auto surfels = pack_surfels<scalar_t>(order, means2d, transforms, opacities, rects, k);
         const auto colors = pack_channels<scalar_t>(order, channels);
         forward_impl<scalar_t>(
             surfels, colors, C, offsets.data_ptr<int32_t>(), isect.data_ptr<int32_t>(), grid, k,
@@ -509,7 +614,11 @@ void backward_impl(
                 const int64_t ya = std::max<int64_t>(s.y0, py0), yb = std::min<int64_t>(s.y1, py1);
                 const int64_t xa = std::max<int64_t>(s.x0, px0), xb = std::min<int64_t>(s.x1, px1);
                 for (int64_t y = ya; y <= yb; ++y) {
-                    for (int64_t x = xa; x <= xb; ++x) {
+                    int64_t x_lo, x_hi;
+                    if (!row_span(s, y, xa, xb, x_lo, x_hi)) {
+                        continue;
+                    }
+                    for (int64_t x = x_lo; x <= x_hi; ++x) {
                         const int64_t li = (y - py0) * tw + (x - px0);
                         if (e >= last[li]) {
                             continue;
@@ -633,7 +742,7 @@ std::vector<torch::Tensor> backward(
     auto d_channels = torch::zeros({n, C}, opts);
 
     AT_DISPATCH_FLOATING_TYPES(means2d.scalar_type(), "g4splat_raster_backward", [&] {
-        const auto surfels = pack_surfels<scalar_t>(order, means2d, transforms, opacities, rects);
+        const auto surfels = pack_surfels<scalar_t>(order, means2d, transforms, opacities, rects, k);
         const auto colors = pack_channels<scalar_t>(order, channels);
         scalar_t* sl = slots.data_ptr<scalar_t>();
         backward_impl<scalar_t>(
