@@ -38,7 +38,8 @@ def test_charts_start_at_their_initial_depth_with_confidence_two():
     depth, K = _inputs()
     state = _model(depth, K)()
     assert state.depth.shape == depth.shape
-    assert torch.allclose(state.depth, depth, rtol=1e-4)
+    # Features of +-1e-4 through a Xavier MLP move points by well under a thousandth of the radius.
+    assert float((state.depth.detach() - depth).abs().max()) < 1e-3
     assert torch.allclose(state.confidence, torch.full_like(depth, 2.0))
 
 

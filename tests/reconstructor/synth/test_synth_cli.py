@@ -55,6 +55,7 @@ def test_bench_scenes_prints_json(capsys):
     (result,) = doc["results"]
     assert result["kind"] == "office" and result["views"] == 20
     assert result["total_s"] >= result["render_and_write_s"] > 0
+    assert result["cpu_s"] > 0
     assert main(["bench", "scenes", "--kinds", "kitchen"]) == 2
 
 

@@ -54,11 +54,11 @@ def run(args: argparse.Namespace) -> int:
     results = []
     for kind in kinds:
         with tempfile.TemporaryDirectory(prefix="g4splat-bench-scene-") as tmp:
-            start = time.perf_counter()
+            start, cpu_start = time.perf_counter(), time.process_time()
             scene = generate_scene(kind, args.seed, config)
             planned = time.perf_counter()
             written = write_scene(Path(tmp) / "scene", scene, workers=workers)
-            done = time.perf_counter()
+            done, cpu_done = time.perf_counter(), time.process_time()
         results.append(
             {
                 "kind": kind.value,
@@ -69,6 +69,8 @@ def run(args: argparse.Namespace) -> int:
                 "layout_and_path_s": round(planned - start, 3),
                 "render_and_write_s": round(done - planned, 3),
                 "total_s": round(done - start, 3),
+                # CPU seconds of all threads: on a shared machine, wall time says little.
+                "cpu_s": round(cpu_done - cpu_start, 3),
                 "ms_per_view": round(1000 * (done - planned) / written.views, 1),
                 "min_depth_m": round(written.min_depth_m, 3),
             }

@@ -63,7 +63,7 @@ _PLANES_TEST: dict[str, Any] = {
 # Geometry front-end budgets. cpu: stereo at 320 px with 64 planes, charts at 128 px for 300
 # iterations (MAtCha: 512 px, 1000 iterations); test: seconds on tiny images.
 _DEPTH_INIT_CPU: dict[str, Any] = {"mvs": {"num_planes": 64}}
-_DEPTH_INIT_TEST: dict[str, Any] = {"mvs": {"resolution": 64, "num_planes": 24, "window": 5}}
+_DEPTH_INIT_TEST: dict[str, Any] = {"mvs": {"resolution": 96, "num_planes": 32}}
 _CHARTS_CPU: dict[str, Any] = {"resolution": 128, "iterations": 300}
 _CHARTS_TEST: dict[str, Any] = {"resolution": 32, "iterations": 10, "history_interval": 5}
 

@@ -56,7 +56,7 @@ class PlaneSweepResult:
 
 def grayscale(image: np.ndarray) -> Tensor:
     """[H, W] float32 luma in [0, 1] (Rec. 601 weights) of an [H, W, 3] uint8 RGB image."""
-    rgb = torch.from_numpy(np.ascontiguousarray(image)).float() / 255.0
+    rgb = torch.from_numpy(np.array(image, dtype=np.float32)) / 255.0
     return rgb @ torch.tensor([0.299, 0.587, 0.114])
 
 

@@ -303,11 +303,17 @@ def depth_order_loss(
     cols = torch.arange(w, device=depth.device)[None, :].expand(h, w)
     qr = (rows + shifts[..., 0]).clamp(0, h - 1)
     qc = (cols + shifts[..., 1]).clamp(0, w - 1)
+    partner = (qr * w + qc).reshape(-1)
+
+    def at_partner(t: Tensor) -> Tensor:
+        # index_select: its backward is deterministic on CPU, unlike advanced indexing's.
+        return t.reshape(-1).index_select(0, partner).reshape(h, w)
+
     safe_sup = torch.where(valid, depth_sup, torch.zeros_like(depth_sup))
-    sign = torch.sign(safe_sup - safe_sup[qr, qc])
-    dz = (depth - depth[qr, qc]) / extent
+    sign = torch.sign(safe_sup - at_partner(safe_sup))
+    dz = (depth - at_partner(depth)) / extent
     per_pair = torch.log1p(log_scale * torch.relu(-dz * sign))
-    return masked_mean(per_pair, valid & valid[qr, qc])
+    return masked_mean(per_pair, valid & at_partner(valid))
 
 
 def anisotropy_loss(scales: Tensor, max_ratio: float = 5.0) -> Tensor:

@@ -3,8 +3,9 @@
 Each iteration renders one view (views are visited in a seeded random order, each once per
 pass, as in 3DGS), adds up the losses of `compute_losses`, steps Adam, and between
 `densify_from` and `densify_until` grows and prunes the surfels (3DGS/2DGS density control).
-Everything random draws from generators seeded by `seed`, and training runs with torch's
-deterministic algorithms, so on CPU the same inputs and seed give bit-identical parameters.
+Everything random draws from generators seeded by `seed` and the losses use only
+deterministic CPU kernels, so with a deterministic rasterizer (the native `cpu` backend) the
+same inputs and seed give bit-identical parameters.
 """
 
 from __future__ import annotations
@@ -292,28 +293,9 @@ def train_surfels(
     """
     if not views:
         raise ValueError("train_surfels needs at least one view")
-    # The torch backend's backward accumulates with ops that are only reproducible in
-    # deterministic mode; restored on the way out.
-    before = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
-    torch.use_deterministic_algorithms(True, warn_only=True)
-    try:
-        return _train(model, views, config, seed, raster or RasterConfig(), progress, should_stop)
-    finally:
-        torch.use_deterministic_algorithms(before[0], warn_only=before[1])
-
-
-def _train(
-    model: SurfelModel,
-    views: Sequence[TrainView],
-    config: TrainConfig,
-    seed: int,
-    raster: RasterConfig,
-    progress: Callable[[float, str], None] | None,
-    should_stop: Callable[[], bool] | None,
-) -> TrainResult:
     start = time.perf_counter()
     c = config
-    raster, notes = resolve_raster(raster)
+    raster, notes = resolve_raster(raster or RasterConfig())
     device = model.means.device
     prepared = [_prepare(v, device) for v in views]
     centres = np.stack([v.camera.center for v in views])

@@ -1,0 +1,190 @@
+"""`g4splat bench depth`: accuracy of the geometry front-end on procedural rooms.
+
+For each `kind:seed` scene and each depth backend: run the `matcha` stages up to `charts`
+(ingest, poses, points, depth_init, charts) under `WORK/runs/` (resumable), then compare at the
+training views, against the scene's gt/depth, the backend's raw depth (metric backends only),
+the depth aligned to the sparse points and the chart depth: AbsRel, delta < 1.25 and coverage.
+A backend that cannot run here (no weights) is reported absent.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from g4splat.bench._output import emit
+from g4splat.bench.recon import DEFAULT_SCENES, ensure_scene, parse_scenes
+from g4splat.depth_init.config import DepthBackendKind
+from g4splat.errors import UserError
+
+DEFAULT_BACKENDS = "mvs,depth_anything_v2"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from g4splat_shared.enums import Preset
+
+    parser = subparsers.add_parser("depth", help="initial, aligned and chart depth against ground truth")
+    parser.add_argument("--scenes", default=DEFAULT_SCENES, help=f"kind:seed list (default {DEFAULT_SCENES})")
+    parser.add_argument("--backends", default=DEFAULT_BACKENDS, help=f"depth backends (default {DEFAULT_BACKENDS})")
+    parser.add_argument("--preset", choices=[p.value for p in Preset], default=Preset.CPU.value)
+    parser.add_argument("--views", type=int, help="training views (default: the scene's split.json, 5)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the stages (default 0)")
+    parser.add_argument("--work", type=Path, default=Path("out/bench_depth"), help="scenes and runs folder")
+    parser.set_defaults(func=run)
+
+
+def parse_backends(text: str) -> list[DepthBackendKind]:
+    """'mvs,depth_anything_v2' -> the backends, AUTO refused (the bench names what it measures)."""
+    backends = []
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        try:
+            kind = DepthBackendKind(item)
+        except ValueError:
+            kind = DepthBackendKind.AUTO
+        if kind is DepthBackendKind.AUTO:
+            choices = ", ".join(k.value for k in DepthBackendKind if k is not DepthBackendKind.AUTO)
+            raise UserError(f"unknown depth backend {item!r}; choose from {choices}", code="bad_backends")
+        backends.append(kind)
+    if not backends:
+        raise UserError("--backends lists no backend", code="bad_backends")
+    return backends
+
+
+def _metrics(pred: np.ndarray, gt: np.ndarray) -> dict[str, float] | None:
+    from g4splat.eval.depth_metrics import depth_metrics
+
+    m = depth_metrics(pred, gt)
+    if m is None:
+        return None
+    return {"abs_rel": m.abs_rel, "delta_1_25_pct": m.delta_1_25_pct, "gt_coverage": m.gt_coverage}
+
+
+def _at_size(depth: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    import torch
+
+    from g4splat.depth_init.resample import resample_depth
+
+    t = torch.from_numpy(np.asarray(depth, dtype=np.float32))
+    resized, _ = resample_depth(t, torch.ones_like(t), shape[1], shape[0])
+    return resized.numpy()
+
+
+def view_errors(gt: np.ndarray, raw: np.ndarray | None, aligned: np.ndarray, chart: np.ndarray) -> dict[str, Any]:
+    """Errors of one view's depths (any sizes; resampled to the ground truth's) against `gt`.
+
+    Args:
+        gt: [H, W] ground-truth z-depth (0 = unknown).
+        raw: the backend's metric depth, or None for a relative (disparity) backend.
+        aligned: the depth aligned to the sparse points (NaN = none).
+        chart: the chart depth (dense).
+    Returns:
+        {'raw', 'aligned', 'chart', 'chart_on_aligned_pixels'}: each AbsRel, delta < 1.25 (%)
+        and ground-truth coverage, or None when nothing is comparable.
+    """
+    shape = gt.shape
+    aligned_full = _at_size(aligned, shape)
+    chart_full = _at_size(chart, shape)
+    return {
+        "raw": _metrics(_at_size(raw, shape), gt) if raw is not None else None,
+        "aligned": _metrics(aligned_full, gt),
+        "chart": _metrics(chart_full, gt),
+        "chart_on_aligned_pixels": _metrics(np.where(np.isfinite(aligned_full), chart_full, np.nan), gt),
+    }
+
+
+def _mean(per_view: list[dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key in per_view[0]:
+        present = [v[key] for v in per_view if v[key] is not None]
+        out[key] = {m: float(np.mean([p[m] for p in present])) for m in present[0]} if present else None
+    return out
+
+
+def run_front_end(scene: Path, out: Path, backend: DepthBackendKind, args: argparse.Namespace):
+    """Run the matcha stages up to charts; returns the manifest."""
+    from g4splat_shared.enums import Method, Preset
+
+    from g4splat.pipeline.cli_progress import TqdmProgress
+    from g4splat.pipeline.context import JobContext
+    from g4splat.pipeline.methods import stages_for
+    from g4splat.pipeline.reconstruct import job_config
+    from g4splat.pipeline.runner import run_stages
+
+    config = job_config(Preset(args.preset), views=args.views, overrides={"depth_init": {"backend": backend.value}})
+    stages = stages_for(Method.MATCHA)
+    names = [s.name for s in stages]
+    ctx = JobContext(
+        scene_dir=scene.resolve(),
+        out_dir=out.resolve(),
+        config=config,
+        method=Method.MATCHA,
+        preset=Preset(args.preset),
+        seed=args.seed,
+        progress=TqdmProgress(),
+    )
+    return run_stages(ctx, stages[: names.index("charts") + 1])
+
+
+def backend_absent(backend: DepthBackendKind, preset: str) -> str | None:
+    """Why `backend` cannot run here, or None when it can."""
+    from g4splat_shared.enums import Preset
+
+    from g4splat.depth_init.depth_anything import WEIGHTS_SUBDIR, weights_folder
+    from g4splat.depth_init.select import WEIGHTS_ENV, configured_weights_dir
+    from g4splat.pipeline.reconstruct import job_config
+
+    if backend is not DepthBackendKind.DEPTH_ANYTHING_V2:
+        return None
+    weights = configured_weights_dir(job_config(Preset(preset)).depth_init)
+    if weights_folder(weights) is None:
+        return f"no weights at {weights / WEIGHTS_SUBDIR if weights else '$' + WEIGHTS_ENV + '/' + WEIGHTS_SUBDIR}"
+    return None
+
+
+def scene_backend_result(scene: Path, out: Path, manifest: Any) -> dict[str, Any]:
+    """Per-view and mean errors of one finished front-end run."""
+    from g4splat_shared.scene_io import load_scene
+
+    from g4splat.charts.chart_set import ChartSet
+    from g4splat.depth_init.backend import DepthKind
+    from g4splat.depth_init.files import InitialDepths
+
+    gt_scene = load_scene(scene)
+    initial = InitialDepths.load(out)
+    charts = ChartSet.load(out)
+    per_view = {}
+    for view in initial.views:
+        gt = gt_scene.read_gt_depth(view.name)
+        if gt is None:
+            continue
+        raw = view.estimate.values if view.estimate.kind is DepthKind.DEPTH else None
+        per_view[view.name] = view_errors(gt, raw, view.aligned.depth, charts.by_name(view.name).depth)
+    if not per_view:
+        raise UserError(f"scene {scene} has no gt/depth for its training views", code="no_ground_truth")
+    seconds = {s.name: s.seconds for s in manifest.stages if s.name in ("depth_init", "charts")}
+    return {"mean": _mean(list(per_view.values())), "views": per_view, "stage_seconds": seconds}
+
+
+def run(args: argparse.Namespace) -> int:
+    scenes = parse_scenes(args.scenes)
+    backends = parse_backends(args.backends)
+    results = []
+    for kind, seed in scenes:
+        label = f"{kind}:{seed}"
+        scene = ensure_scene(args.work / "scenes" / f"{kind}-{seed}", kind, seed)
+        for backend in backends:
+            absent = backend_absent(backend, args.preset)
+            if absent:
+                results.append({"scene": label, "backend": backend.value, "absent": absent})
+                continue
+            print(f"bench depth: {label} {backend.value}", file=sys.stderr, flush=True)
+            views = f"-v{args.views}" if args.views else ""
+            out = args.work / "runs" / f"{kind}-{seed}-{backend.value}-{args.preset}{views}-s{args.seed}"
+            manifest = run_front_end(scene, out, backend, args)
+            results.append({"scene": label, "backend": backend.value, **scene_backend_result(scene, out, manifest)})
+    emit("depth", results, preset=args.preset, views=args.views or 5, backends=[b.value for b in backends])
+    return 0
