@@ -165,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     workdir = Path(tempfile.mkdtemp(prefix="g4splat-load-"))
     api_port = free_port()
     env = {
-        **{k: v for k, v in os.environ.items() if not k.startswith("G4SPLAT_")},
+        **{k: v for k, v in os.environ.items() if not k.startswith("G4SPLAT_") or k == "G4SPLAT_EXTENSIONS_DIR"},
         "SERVE_DIR": str(workdir / "serve"),
         "REDIS_PORT": str(free_port()),
         "API_PORT": str(api_port),
@@ -173,13 +173,15 @@ def main(argv: list[str] | None = None) -> int:
         "RECONSTRUCT_WORKERS": str(args.workers),
         "STOP_GRACE_S": "10",
         "G4SPLAT_INPAINT_BACKENDS": "mock",
-        "OMP_NUM_THREADS": "1",
     }
     api = f"http://127.0.0.1:{api_port}"
     started = time.monotonic()
     deadline = started + args.timeout
     latencies = Latencies()
     archive = build_scene_zip(workdir).read_bytes()
+    # Built before the workers start, so that they do not all wait on one build.
+    subprocess.run([sys.executable, "-m", "g4splat.render.cpu_backend", "--build"], check=True, env=env,
+                   capture_output=True)
     serve("start", env)
     load_started = time.monotonic()
     try:

@@ -32,7 +32,6 @@ INPAINT_CMD=(g4splat worker inpaint --pool prefork --concurrency 1)
 NAMES=(redis api reconstruct-worker inpaint-worker)
 
 VENV_BIN=$(cd "$VENV_BIN" 2>/dev/null && pwd || echo "$VENV_BIN")
-export PATH="$VENV_BIN:$PATH"
 export G4SPLAT_ARTIFACT_ROOT=${G4SPLAT_ARTIFACT_ROOT:-$SERVE_DIR/store}
 export G4SPLAT_REDIS_URL=${G4SPLAT_REDIS_URL:-redis://127.0.0.1:$REDIS_PORT/0}
 export G4SPLAT_HOST=${G4SPLAT_HOST:-127.0.0.1}
@@ -56,7 +55,12 @@ launch() {
     echo "serve: $name already running (pid $(cat "$(pid_file "$name")"))"
     return
   fi
-  setsid "$@" >>"$SERVE_DIR/logs/$name.log" 2>&1 </dev/null &
+  # Programs of the virtualenv by full path; PATH stays as it is, so that the native rasterizer
+  # is built by the same ninja as at setup.
+  local program=$1
+  shift
+  [ -x "$VENV_BIN/$program" ] && program="$VENV_BIN/$program"
+  setsid "$program" "$@" >>"$SERVE_DIR/logs/$name.log" 2>&1 </dev/null &
   echo $! >"$(pid_file "$name")"
   echo "serve: started $name (pid $!, log $SERVE_DIR/logs/$name.log)"
 }
@@ -80,7 +84,7 @@ wait_for_port() {
 start() {
   mkdir -p "$SERVE_DIR/logs" "$SERVE_DIR/pids" "$SERVE_DIR/redis" "$G4SPLAT_ARTIFACT_ROOT"
   command -v redis-server >/dev/null || { echo "serve: redis-server not found (apt-get install redis-server)" >&2; exit 1; }
-  command -v g4splat >/dev/null || { echo "serve: g4splat not found in $VENV_BIN (run make setup)" >&2; exit 1; }
+  [ -x "$VENV_BIN/g4splat" ] || { echo "serve: g4splat not found in $VENV_BIN (run make setup)" >&2; exit 1; }
   launch redis "${REDIS_CMD[@]}" --port "$REDIS_PORT" --bind 127.0.0.1 --dir "$SERVE_DIR/redis"
   wait_for_port redis "$REDIS_PORT"
   launch api "${API_CMD[@]}"

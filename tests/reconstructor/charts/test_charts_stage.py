@@ -30,7 +30,8 @@ def front_end(tmp_path_factory):
     xyz = np.concatenate(
         [c.unproject_depth(box_room.render(c)[1]).reshape(-1, 3)[rng.choice(WIDTH * HEIGHT, 150)] for c in cams]
     )
-    points = SparsePoints(xyz=xyz, rgb=np.full((len(xyz), 3), 128), error=np.zeros(len(xyz)), ids=np.arange(1, len(xyz) + 1))
+    n = len(xyz)
+    points = SparsePoints(xyz=xyz, rgb=np.full((n, 3), 128), error=np.zeros(n), ids=np.arange(1, n + 1))
     write_colmap_text(root / "sparse" / "0", cams, points=points)
 
     stages = stages_for(Method.MATCHA)

@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from charts_analytic import HEIGHT, WIDTH, wall_camera, wall_depth
 
 from g4splat.charts.visibility import visibility_counts
 from g4splat.depth_init.projection import camera_tensors
-
-from charts_analytic import HEIGHT, WIDTH, wall_camera, wall_depth
 
 
 def _inside_other(camera, other, depth) -> np.ndarray:

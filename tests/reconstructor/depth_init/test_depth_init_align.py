@@ -58,7 +58,8 @@ def test_fit_refuses_too_few_points_and_constant_estimates():
 
 def _camera(width: int = 40, height: int = 30) -> Camera:
     K = intrinsics_from_fov(width, height, 60.0)
-    return Camera(K, width, height, look_at(np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([0.0, -1.0, 0.0])), "a.png")
+    w2c = look_at(np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([0.0, -1.0, 0.0]))
+    return Camera(K, width, height, w2c, "a.png")
 
 
 def test_points_in_view_keeps_front_inside_and_unoccluded_points():
@@ -82,19 +83,20 @@ def test_points_in_view_keeps_front_inside_and_unoccluded_points():
 
 
 def test_align_disparity_estimate_gives_metric_depth_and_marks_far_pixels_invalid():
-    cam = _camera()
     rng = np.random.default_rng(1)
     true_depth = 2.0 + np.linspace(0.0, 2.0, 40)[None, :] * np.ones((30, 1))
     disparity = 3.0 / true_depth + 0.5  # affine in inverse depth
     disparity[0, 0] = np.nan
+    disparity[29, 39] = 3.0 / 100.0 + 0.5  # 100 m: beyond 20 x the median point depth
     estimate = DepthEstimate(disparity, DepthKind.DISPARITY, np.ones((30, 40)))
     uv = np.stack([rng.integers(0, 40, 60), rng.integers(0, 30, 60)], axis=1).astype(np.float64)
     points = PointsInView(uv=uv, depth=true_depth[uv[:, 1].astype(int), uv[:, 0].astype(int)], ids=np.arange(60))
     aligned = align_estimate(estimate, points, CONFIG)
     assert aligned.fit is not None and aligned.fit.inliers == 60
     assert np.isnan(aligned.depth[0, 0]) and aligned.confidence[0, 0] == 0.0
+    assert np.isnan(aligned.depth[29, 39])
     finite = np.isfinite(aligned.depth)
-    assert finite.sum() == 30 * 40 - 1
+    assert finite.sum() == 30 * 40 - 2
     np.testing.assert_allclose(aligned.depth[finite], true_depth[finite], rtol=1e-5)
 
     too_few = PointsInView(uv=uv[:3], depth=points.depth[:3], ids=np.arange(3))

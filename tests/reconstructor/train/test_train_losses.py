@@ -9,6 +9,7 @@ from g4splat.train.config import DepthLossKind
 from g4splat.train.losses import (
     anisotropy_loss,
     curvature_loss,
+    curvature_target,
     depth_distortion_loss,
     depth_loss,
     depth_normal_consistency_loss,
@@ -24,7 +25,7 @@ from g4splat.train.losses import (
     supervision_valid,
     unproject_depth,
 )
-from g4splat.train.ssim import gaussian_window, ssim, ssim_map
+from g4splat.train.ssim import gaussian_blur, gaussian_window, ssim, ssim_map
 
 H, W = 40, 48
 K = torch.tensor([[50.0, 0.0, 23.5], [0.0, 50.0, 19.5], [0.0, 0.0, 1.0]], dtype=torch.float64)
@@ -51,6 +52,13 @@ def test_gaussian_window_is_normalised_and_symmetric():
     assert torch.isclose(g.sum(), torch.tensor(1.0))
     assert torch.allclose(g, g.T) and torch.allclose(g, g.flip(0))
     assert g.argmax() == 5 * 11 + 5
+
+
+def test_separable_blur_equals_the_2d_zero_padded_convolution():
+    images = torch.rand(1, 4, 17, 23, generator=torch.Generator().manual_seed(9), dtype=torch.float64)
+    kernel = gaussian_window(11, 1.5, dtype=torch.float64).expand(4, 1, 11, 11)
+    reference = torch.nn.functional.conv2d(images, kernel, padding=5, groups=4)
+    assert torch.allclose(gaussian_blur(images, 11, 1.5), reference, atol=1e-12)
 
 
 def test_ssim_of_identical_images_is_one():
@@ -235,14 +243,15 @@ def test_mean_curvature_of_a_sphere_is_two_over_r(radius):
 
 def test_curvature_loss_zero_for_equal_normals_and_scale_free():
     depth, normals, hit = sphere_depth_and_normals(1.0, 3.0)
-    assert curvature_loss(normals, normals, depth, K, hit).abs() < 1e-9
+    target = curvature_target(normals, depth, K, hit)
+    assert curvature_loss(normals, target).abs() < 1e-9
     flat = torch.zeros_like(normals)
     flat[..., 2] = -1.0
-    loss = curvature_loss(flat, normals, depth, K, hit)
+    loss = curvature_loss(flat, target)
     assert loss > 0
     # The same scene twice as large gives the same (per-pixel) curvature difference.
     depth2, normals2, hit2 = sphere_depth_and_normals(2.0, 6.0)
-    assert torch.isclose(curvature_loss(flat, normals2, depth2, K, hit2), loss, rtol=1e-6)
+    assert torch.isclose(curvature_loss(flat, curvature_target(normals2, depth2, K, hit2)), loss, rtol=1e-6)
     # Footprint-weighted curvature of a sphere: (2 / r) * z / f on average.
     _, ok = mean_curvature(normals, unproject_depth(torch.nan_to_num(depth, nan=1.0), K), hit)
     expected = (2.0 * depth[ok] / 50.0).mean()

@@ -128,7 +128,7 @@ def test_losses_follow_the_schedule_and_view_weight(scene):
             torch.tensor(view.camera.world_to_camera, dtype=torch.float32), K, W, H,
             sh_degree=0, backend=RasterBackend.TORCH,
         )  # fmt: skip
-        return compute_losses(out, view, supervision, model, K, iteration, cfg, 1.0, torch.Generator().manual_seed(0))
+        return compute_losses(out, view, supervision, model, iteration, cfg, 1.0, torch.Generator().manual_seed(0))
 
     early, late = losses(views[0], 100), losses(views[0], 5000)
     assert early.distortion == 0 and early.normal_consistency == 0 and early.depth_order == 0

@@ -73,26 +73,30 @@ def _at_size(depth: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return resized.numpy()
 
 
-def view_errors(gt: np.ndarray, raw: np.ndarray | None, aligned: np.ndarray, chart: np.ndarray) -> dict[str, Any]:
+def view_errors(
+    gt: np.ndarray, raw: np.ndarray | None, aligned: np.ndarray, chart: np.ndarray | None
+) -> dict[str, Any]:
     """Errors of one view's depths (any sizes; resampled to the ground truth's) against `gt`.
 
     Args:
         gt: [H, W] ground-truth z-depth (0 = unknown).
         raw: the backend's metric depth, or None for a relative (disparity) backend.
         aligned: the depth aligned to the sparse points (NaN = none).
-        chart: the chart depth (dense).
+        chart: the chart depth (dense), or None for a view without a chart.
     Returns:
         {'raw', 'aligned', 'chart', 'chart_on_aligned_pixels'}: each AbsRel, delta < 1.25 (%)
         and ground-truth coverage, or None when nothing is comparable.
     """
     shape = gt.shape
     aligned_full = _at_size(aligned, shape)
-    chart_full = _at_size(chart, shape)
+    chart_full = _at_size(chart, shape) if chart is not None else None
     return {
         "raw": _metrics(_at_size(raw, shape), gt) if raw is not None else None,
         "aligned": _metrics(aligned_full, gt),
-        "chart": _metrics(chart_full, gt),
-        "chart_on_aligned_pixels": _metrics(np.where(np.isfinite(aligned_full), chart_full, np.nan), gt),
+        "chart": _metrics(chart_full, gt) if chart_full is not None else None,
+        "chart_on_aligned_pixels": (
+            _metrics(np.where(np.isfinite(aligned_full), chart_full, np.nan), gt) if chart_full is not None else None
+        ),
     }
 
 
@@ -155,14 +159,14 @@ def scene_backend_result(scene: Path, out: Path, manifest: Any) -> dict[str, Any
 
     gt_scene = load_scene(scene)
     initial = InitialDepths.load(out)
-    charts = ChartSet.load(out)
+    charts = {c.name: c.depth for c in ChartSet.load(out).charts}
     per_view = {}
     for view in initial.views:
         gt = gt_scene.read_gt_depth(view.name)
         if gt is None:
             continue
         raw = view.estimate.values if view.estimate.kind is DepthKind.DEPTH else None
-        per_view[view.name] = view_errors(gt, raw, view.aligned.depth, charts.by_name(view.name).depth)
+        per_view[view.name] = view_errors(gt, raw, view.aligned.depth, charts.get(view.name))
     if not per_view:
         raise UserError(f"scene {scene} has no gt/depth for its training views", code="no_ground_truth")
     seconds = {s.name: s.seconds for s in manifest.stages if s.name in ("depth_init", "charts")}

@@ -20,7 +20,6 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from g4splat_shared.camera import Camera
-from torch import Tensor
 
 from g4splat.charts.config import ChartsConfig
 from g4splat.charts.losses import (
@@ -93,7 +92,8 @@ def fill_depth_holes(depth: np.ndarray) -> np.ndarray:
         value, w = levels[-1]
         summed = F.avg_pool2d(value * w, 2, ceil_mode=True)
         count = F.avg_pool2d(w, 2, ceil_mode=True)
-        levels.append((torch.where(count > 0, summed / count.clamp(min=1e-12), torch.zeros_like(summed)), (count > 0).double()))
+        mean = torch.where(count > 0, summed / count.clamp(min=1e-12), torch.zeros_like(summed))
+        levels.append((mean, (count > 0).double()))
     filled = levels[-1][0]
     if levels[-1][1].min() == 0:
         filled = torch.full_like(filled, float((levels[-1][0] * levels[-1][1]).sum() / levels[-1][1].sum()))
@@ -148,7 +148,10 @@ def align_charts(
     w2c[:, :3, 3] *= scale
     initial = torch.from_numpy(start * scale).float().to(device)
     chart_points = [
-        ChartPoints(torch.from_numpy(np.asarray(uv, np.float32)).to(device), torch.from_numpy(np.asarray(z, np.float32) * scale).to(device))
+        ChartPoints(
+            uv=torch.from_numpy(np.asarray(uv, np.float32)).to(device),
+            depth=torch.from_numpy(np.asarray(z, np.float32) * scale).to(device),
+        )
         for uv, z in points
     ]
     generator = torch.Generator().manual_seed(seed)

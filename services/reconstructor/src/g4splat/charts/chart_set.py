@@ -58,7 +58,8 @@ class Chart:
         h, w = self.camera.height, self.camera.width
         for name in ("depth", "curvature", "confidence", "visibility", "measured"):
             if getattr(self, name).shape != (h, w):
-                raise ValueError(f"chart {self.camera.name!r}: {name} must be [{h}, {w}], got {getattr(self, name).shape}")
+                shape = getattr(self, name).shape
+                raise ValueError(f"chart {self.camera.name!r}: {name} must be [{h}, {w}], got {shape}")
         if self.normals.shape != (h, w, 3):
             raise ValueError(f"chart {self.camera.name!r}: normals must be [{h}, {w}, 3], got {self.normals.shape}")
 

@@ -94,7 +94,9 @@ class ChartsConfig(BaseModel):
 
     # ---- optimisation -------------------------------------------------------------------
     iterations: int = Field(1000, ge=1, description="Adam steps (MAtCha: n_iterations=1000).")
-    encodings_lr: float = Field(1e-2, gt=0.0, description="Learning rate of the grids and depth encodings (MAtCha: 1e-2).")
+    encodings_lr: float = Field(
+        1e-2, gt=0.0, description="Learning rate of the grids and depth encodings (MAtCha: 1e-2)."
+    )
     mlp_lr: float = Field(1e-3, gt=0.0, description="Learning rate of the MLP (MAtCha: 1e-3).")
     confidence_lr: float = Field(1e-3, gt=0.0, description="Learning rate of the confidence logits (MAtCha: 1e-3).")
     history_interval: int = Field(50, ge=1, description="Losses are recorded every this many iterations.")

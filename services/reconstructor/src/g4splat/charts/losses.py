@@ -84,7 +84,9 @@ def chart_structure(depth: Tensor, K: Tensor) -> ChartStructure:
         normals_ok.append(n_ok)
         curvature.append(k * depth[i] / focal)
         curvature_ok.append(k_ok)
-    return ChartStructure(torch.stack(normals), torch.stack(normals_ok), torch.stack(curvature), torch.stack(curvature_ok))
+    return ChartStructure(
+        torch.stack(normals), torch.stack(normals_ok), torch.stack(curvature), torch.stack(curvature_ok)
+    )
 
 
 def normal_structure_loss(current: ChartStructure, initial: ChartStructure) -> Tensor:

@@ -93,7 +93,8 @@ def points_in_view(
     if observed is None and len(z):
         cell = config.zbuffer_cell
         cols = int(np.ceil(camera.width / cell)) + 1
-        key = np.floor((uv[:, 1] + 0.5) / cell).astype(np.int64) * cols + np.floor((uv[:, 0] + 0.5) / cell).astype(np.int64)
+        row = np.floor((uv[:, 1] + 0.5) / cell).astype(np.int64)
+        key = row * cols + np.floor((uv[:, 0] + 0.5) / cell).astype(np.int64)
         nearest = np.full(key.max() + 1, np.inf)
         np.minimum.at(nearest, key, z)
         visible = z <= nearest[key] * (1.0 + config.zbuffer_tolerance)

@@ -96,7 +96,9 @@ class DepthAnythingV2Backend:
         )
         with torch.no_grad():
             predicted = self.model(pixel_values=inputs["pixel_values"].to(self.device)).predicted_depth
-            disparity = F.interpolate(predicted[:, None].float(), size=(height, width), mode="bilinear", align_corners=False)
+            disparity = F.interpolate(
+                predicted[:, None].float(), size=(height, width), mode="bilinear", align_corners=False
+            )
         values = disparity[0, 0].cpu().numpy().astype(np.float32)
         return DepthEstimate(values=values, kind=DepthKind.DISPARITY, confidence=np.isfinite(values).astype(np.float32))
 

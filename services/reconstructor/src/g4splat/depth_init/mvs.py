@@ -128,8 +128,8 @@ def plane_sweep(
         reference_K: [3, 3]; reference_w2c: [4, 4].
         sources: [S, H', W'] grey source images (any common size).
         sources_K: [S, 3, 3]; sources_w2c: [S, 4, 4], for the sources at their size.
-        plane_depths: [D] plane z-depths in the reference frame, monotonic in inverse depth
-            (as `inverse_depth_planes` gives), D >= 3.
+        plane_depths: [D] plane z-depths in the reference frame, uniform in inverse depth
+            (as `inverse_depth_planes` gives: the sub-plane refinement interpolates the index), D >= 3.
         config: window, best_k, thresholds, plane_chunk.
     Returns:
         `PlaneSweepResult` at the reference's size.
@@ -185,7 +185,8 @@ def plane_sweep(
         seen_by = best > _UNSEEN
         total = torch.where(seen_by, best, torch.zeros_like(best)).sum(dim=0)
         count = seen_by.sum(dim=0)
-        volume[start : start + len(d)] = torch.where(count > 0, total / count.clamp(min=1), torch.full_like(total, -1.0))
+        mean = torch.where(count > 0, total / count.clamp(min=1), torch.full_like(total, -1.0))
+        volume[start : start + len(d)] = mean
     return _winner_take_all(volume, plane_depths, textured, config)
 
 
@@ -311,17 +312,15 @@ class MvsBackend:
             source_lists.append(sources)
             if not sources:
                 h, w = grays[r].shape
-                results.append(PlaneSweepResult(torch.full((h, w), float("nan")), torch.zeros(h, w), torch.full((h, w), -1.0)))
+                nothing = torch.full((h, w), float("nan"))
+                unmatched = PlaneSweepResult(depth=nothing, confidence=torch.zeros(h, w), peak=torch.full((h, w), -1.0))
+                results.append(unmatched)
                 continue
-            same_size = {tuple(grays[s].shape) for s in sources}
-            if len(same_size) != 1:
+            if len({tuple(grays[s].shape) for s in sources}) != 1:
                 raise ValueError("the source views of one reference must share an image size")
+            source_grays = torch.stack([grays[s] for s in sources])
             planes = inverse_depth_planes(near, far, config.num_planes)
-            results.append(
-                plane_sweep(
-                    grays[r], K[r], w2c[r], torch.stack([grays[s] for s in sources]), K[sources], w2c[sources], planes, config
-                )
-            )
+            results.append(plane_sweep(grays[r], K[r], w2c[r], source_grays, K[sources], w2c[sources], planes, config))
         depths = [res.depth for res in results]
         if config.min_consistent_sources > 0:
             progress(1.0, "geometric consistency")

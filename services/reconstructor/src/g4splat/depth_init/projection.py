@@ -22,7 +22,9 @@ def camera_tensors(cameras: Sequence[Camera], dtype: torch.dtype = torch.float32
     return K, w2c
 
 
-def pixel_grid(height: int, width: int, dtype: torch.dtype = torch.float32, device: torch.device | str = "cpu") -> Tensor:
+def pixel_grid(
+    height: int, width: int, dtype: torch.dtype = torch.float32, device: torch.device | str = "cpu"
+) -> Tensor:
     """[H, W, 2] (u, v) pixel-centre coordinates."""
     v, u = torch.meshgrid(
         torch.arange(height, dtype=dtype, device=device),

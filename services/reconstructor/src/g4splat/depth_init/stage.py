@@ -12,7 +12,7 @@ from typing import Any
 from g4splat_shared.scene_io import read_rgb
 
 from g4splat.depth_init.align import align_estimate, depth_range, points_in_view
-from g4splat.depth_init.backend import DepthView
+from g4splat.depth_init.backend import DepthKind, DepthView
 from g4splat.depth_init.files import InitialDepth, InitialDepths
 from g4splat.depth_init.select import BackendUnavailable, resolve_backend
 from g4splat.errors import UserError
@@ -50,9 +50,10 @@ class DepthInitStage:
         for view, estimate, pts in zip(views.train, estimates, seen):
             aligned = align_estimate(estimate, pts, config.alignment)
             if aligned.fit is None:
+                kept = "kept unaligned" if estimate.kind is DepthKind.DEPTH else "dropped"
                 ctx.note(
-                    f"depth of view {view.name} not aligned: it sees {len(pts)} sparse points "
-                    f"(need {config.alignment.min_points})"
+                    f"depth of view {view.name} {kept}: fewer than {config.alignment.min_points} of the "
+                    f"{len(pts)} sparse points it sees fall on valid depth"
                 )
             initial.append(InitialDepth(name=view.name, estimate=estimate, aligned=aligned))
         result = InitialDepths(backend=resolved.backend.name, views=tuple(initial))

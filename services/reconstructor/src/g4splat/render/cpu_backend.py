@@ -50,12 +50,37 @@ def extension_root() -> Path:
 
 def _build_dir() -> Path:
     tag = f"py{sys.version_info.major}{sys.version_info.minor}_torch{torch.__version__}".replace("+", "_")
-    return extension_root() / tag / _NAME
+    return extension_root() / tag / _extension_name()
+
+
+def _cpu_flags() -> set[str]:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return set(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return set()
+
+
+def _isa_flags() -> list[str]:
+    """AVX2/FMA when this CPU has them (x86-64 Linux); the build folder is named after them.
+
+    -march=native would tie a cached build to one CPU model; naming the two extensions keeps
+    one build per instruction set, valid on every CPU that has them.
+    """
+    return ["-mavx2", "-mfma"] if {"avx2", "fma"} <= _cpu_flags() else []
 
 
 def _compile_flags() -> list[str]:
-    # -march=native would tie a cached build to one CPU model; -O3 with OpenMP is portable.
-    return ["-O3", "-fopenmp", "-fno-math-errno", "-std=c++17"]
+    # -fno-trapping-math lets GCC if-convert the per-pixel comparisons and vectorise the row
+    # loop; nothing here reads floating-point exception flags.
+    return ["-O3", "-fopenmp", "-fno-math-errno", "-fno-trapping-math", "-std=c++17", *_isa_flags()]
+
+
+def _extension_name() -> str:
+    return _NAME + ("_avx2" if _isa_flags() else "")
 
 
 def load_extension(verbose: bool = False) -> ModuleType:
@@ -77,7 +102,7 @@ def load_extension(verbose: bool = False) -> ModuleType:
             build_dir.mkdir(parents=True, exist_ok=True)
             _remove_stale_lock(build_dir)
             _extension = load(
-                name=_NAME,
+                name=_extension_name(),
                 sources=[str(_SOURCE)],
                 extra_cflags=_compile_flags(),
                 extra_ldflags=["-fopenmp"],

@@ -10,6 +10,7 @@ valid pixels and is an exact zero (still connected to the graph) when there are 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import torch
 from torch import Tensor
@@ -232,13 +233,42 @@ def mean_curvature(normals: Tensor, points: Tensor, valid: Tensor) -> tuple[Tens
     return curvature, curvature_valid
 
 
-def curvature_loss(
-    normals_rendered: Tensor,
-    normals_sup: Tensor,
-    depth_sup: Tensor,
-    K: Tensor,
-    valid: Tensor,
-) -> Tensor:
+@dataclass(frozen=True)
+class CurvatureTarget:
+    """The supervision side of the curvature term, computed once per view.
+
+    Attributes:
+        points: [H, W, 3] camera-frame points of the supervision depth.
+        footprint: [H, W] pixel footprint z / f (scene units per pixel).
+        curvature: [H, W] `mean_curvature` of the supervision normals.
+        valid: [H, W] bool, supervision normals valid.
+        curvature_valid: [H, W] bool, `curvature` defined.
+    """
+
+    points: Tensor
+    footprint: Tensor
+    curvature: Tensor
+    valid: Tensor
+    curvature_valid: Tensor
+
+
+def curvature_target(normals_sup: Tensor, depth_sup: Tensor, K: Tensor, valid: Tensor) -> CurvatureTarget:
+    """Prepare `curvature_loss`'s supervision: normals_sup [H, W, 3], depth_sup [H, W],
+    K [3, 3], valid [H, W] bool."""
+    safe_depth = torch.where(valid, depth_sup, torch.ones_like(depth_sup))
+    points = unproject_depth(safe_depth, K)
+    curvature, curvature_valid = mean_curvature(torch.nan_to_num(normals_sup), points, valid)
+    focal = torch.sqrt(K[0, 0] * K[1, 1]).to(depth_sup)
+    return CurvatureTarget(
+        points=points,
+        footprint=safe_depth / focal,
+        curvature=curvature,
+        valid=valid,
+        curvature_valid=curvature_valid,
+    )
+
+
+def curvature_loss(normals_rendered: Tensor, target: CurvatureTarget) -> Tensor:
     """MAtCha structure loss, curvature term: |curv(n_render) - curv(n_sup)|, per pixel footprint.
 
     MAtCha's code compares the L1 norm of a 4-neighbour Laplacian of the two normal maps in
@@ -249,22 +279,15 @@ def curvature_loss(
 
     Args:
         normals_rendered: [H, W, 3] composited normals (camera frame).
-        normals_sup: [H, W, 3] supervision normals (camera frame).
-        depth_sup: [H, W] supervision z-depth.
-        K: [3, 3] intrinsics.
-        valid: [H, W] bool supervision validity.
+        target: the supervision, from `curvature_target`.
     Returns:
         scalar.
     """
-    safe_depth = torch.where(valid, depth_sup, torch.ones_like(depth_sup))
-    points = unproject_depth(safe_depth, K)
-    rendered_ok = valid & (normals_rendered.detach().norm(dim=-1) > MIN_RENDERED_NORMAL_NORM)
+    rendered_ok = target.valid & (normals_rendered.detach().norm(dim=-1) > MIN_RENDERED_NORMAL_NORM)
     n_r = torch.where(rendered_ok[..., None], normals_rendered, torch.ones_like(normals_rendered))
-    curv_r, ok_r = mean_curvature(n_r, points, rendered_ok)
-    curv_s, ok_s = mean_curvature(torch.nan_to_num(normals_sup), points, valid)
-    focal = torch.sqrt(K[0, 0] * K[1, 1]).to(depth_sup)
-    footprint = safe_depth / focal
-    return masked_mean((curv_r - curv_s).abs() * footprint, ok_r & ok_s)
+    curv_r, ok_r = mean_curvature(n_r, target.points, rendered_ok)
+    per_pixel = (curv_r - target.curvature).abs() * target.footprint
+    return masked_mean(per_pixel, ok_r & target.curvature_valid)
 
 
 def depth_order_loss(

@@ -24,7 +24,9 @@ from g4splat.train.config import TrainConfig
 from g4splat.train.densify import DensificationStats, DensifyReport, densify_and_prune, reset_opacity
 from g4splat.train.losses import (
     anisotropy_loss,
+    CurvatureTarget,
     curvature_loss,
+    curvature_target,
     depth_distortion_loss,
     depth_loss,
     depth_normal_consistency_loss,
@@ -123,12 +125,14 @@ class Supervision:
         depth: [H, W] z-depth (NaN where invalid); valid: [H, W] bool.
         normals: [H, W, 3] camera-frame unit normals facing the camera (given, or from the
             depth by finite differences); normals_valid: [H, W] bool.
+        curvature: the curvature term's target.
     """
 
     depth: Tensor
     valid: Tensor
     normals: Tensor
     normals_valid: Tensor
+    curvature: CurvatureTarget
 
 
 @dataclass(frozen=True)
@@ -154,7 +158,14 @@ def prepare_supervision(view: TrainView, device: torch.device) -> Supervision | 
         normals_valid = valid & (normals.norm(dim=-1) > 0.5)
     else:
         normals, normals_valid = normals_from_depth(depth, K, valid)
-    return Supervision(depth=depth, valid=valid, normals=face_camera(normals, K), normals_valid=normals_valid)
+    normals = face_camera(normals, K)
+    return Supervision(
+        depth=depth,
+        valid=valid,
+        normals=normals,
+        normals_valid=normals_valid,
+        curvature=curvature_target(normals, depth, K, normals_valid),
+    )
 
 
 def _prepare(view: TrainView, device: torch.device) -> _PreparedView:
@@ -172,7 +183,6 @@ def compute_losses(
     view: TrainView,
     supervision: Supervision | None,
     model: SurfelModel,
-    K: Tensor,
     iteration: int,
     config: TrainConfig,
     extent: float,
@@ -215,7 +225,7 @@ def compute_losses(
         terms["depth"] = depth_loss(depth, s.depth, s.valid, kind=c.depth_loss_kind, extent=extent)
         terms["depth_normal"] = normal_prior_loss(out.normals_from_depth, s.normals, s.normals_valid)
         terms["normal_prior"] = normal_prior_loss(out.normals_camera, s.normals, s.normals_valid)
-        terms["curvature"] = curvature_loss(out.normals_camera, s.normals, s.depth, K, s.normals_valid)
+        terms["curvature"] = curvature_loss(out.normals_camera, s.curvature)
         total = total + factor * (
             c.structure_depth_weight * terms["depth"]
             + c.structure_depth_normal_weight * terms["depth_normal"]
@@ -325,7 +335,7 @@ def train_surfels(
         pv = prepared[stack.pop()]
 
         out = _render(model, pv, background, raster)
-        terms = compute_losses(out, pv.view, pv.supervision, model, pv.K, it, c, extent, generator)
+        terms = compute_losses(out, pv.view, pv.supervision, model, it, c, extent, generator)
         terms.total.backward()
 
         with torch.no_grad():

@@ -22,9 +22,3 @@ class RedisEventPublisher:
         except redis.RedisError as exc:
             log.info("event for job %s dropped (Redis unavailable: %s)", job_id, exc)
 
-
-class DiscardEvents:
-    """For callers without Redis."""
-
-    def publish(self, job_id: str, event: JobEvent) -> None:
-        return None

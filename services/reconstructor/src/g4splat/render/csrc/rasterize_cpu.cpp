@@ -18,6 +18,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <vector>
 
@@ -134,6 +135,32 @@ void set_conic(Surfel<T>& s, double rho_skip, double lowpass_var) {
     s.has_conic = s.conic[0] > 0.0;
 }
 
+// Longest row segment a tile can hand to eval_row (RasterConfig.tile_size <= 64).
+constexpr int64_t kMaxRow = 64;
+
+// exp(x) for x <= 0, to 1 ulp: Cody-Waite reduction by ln 2 and a degree-7 polynomial (Cephes
+// coefficients). Branch-free, so the row loop below vectorises; glibc's expf does not.
+inline float fast_exp(float x) {
+    x = std::min(std::max(x, -87.0f), 0.0f);
+    const int32_t n = static_cast<int32_t>(x * 1.44269504088896341f - 0.5f);
+    const float nf = static_cast<float>(n);
+    const float r = (x - nf * 0.693359375f) - nf * -2.12194440e-4f;
+    float p = 1.9875691500e-4f;
+    p = p * r + 1.3981999507e-3f;
+    p = p * r + 8.3334519073e-3f;
+    p = p * r + 4.1665795894e-2f;
+    p = p * r + 1.6666665459e-1f;
+    p = p * r + 5.0000001201e-1f;
+    p = p * r * r + r + 1.0f;
+    const int32_t bits = (n + 127) << 23;
+    float scale;
+    std::memcpy(&scale, &bits, sizeof(scale));
+    return p * scale;
+}
+
+inline double fast_exp(double x) { return std::exp(x); }
+
+// One pair as the backward uses it.
 template <typename T>
 struct PairEval {
     T hu[3], hv[3];
@@ -143,45 +170,54 @@ struct PairEval {
     bool clamped;
 };
 
-// The per-pair maths of semantics.md. Forward and backward call this same function so that the
-// backward sees bit-identical alphas. Returns false for skipped pairs.
+// The per-pair maths of semantics.md for one surfel over pixels x0 .. x0 + n - 1 of row y, up to
+// the opacity: forward and backward both call it, so the backward sees bit-identical alphas.
 template <typename T>
-inline bool eval_pair(const Surfel<T>& s, T x, T y, T alpha_min, T alpha_max, T inv_sq, T near, PairEval<T>& p) {
+struct RowEval {
+    T G[kMaxRow];  // max of the surfel and low-pass Gaussians
+    T z[kMaxRow];  // pair depth
+    T u[kMaxRow], v[kMaxRow], c2[kMaxRow];  // intersection in surfel units, cross product z
+    int32_t use3d[kMaxRow];  // the surfel Gaussian won over the low-pass filter
+    int32_t ok[kMaxRow];  // c2 != 0, within the widened cutoff, not nearer than near
+};
+
+template <typename T>
+inline void eval_row(const Surfel<T>& s, int64_t y, int64_t x0, int64_t n, T inv_sq, T near, RowEval<T>& r) {
     const T* m = s.m;
-    p.hu[0] = x * m[6] - m[0];
-    p.hu[1] = x * m[7] - m[1];
-    p.hu[2] = x * m[8] - m[2];
-    p.hv[0] = y * m[6] - m[3];
-    p.hv[1] = y * m[7] - m[4];
-    p.hv[2] = y * m[8] - m[5];
-    const T c0 = p.hu[1] * p.hv[2] - p.hu[2] * p.hv[1];
-    const T c1 = p.hu[2] * p.hv[0] - p.hu[0] * p.hv[2];
-    const T c2 = p.hu[0] * p.hv[1] - p.hu[1] * p.hv[0];
-    if (c2 == T(0)) {
-        return false;
+    const T fy = static_cast<T>(y);
+    const T hv0 = fy * m[6] - m[3];
+    const T hv1 = fy * m[7] - m[4];
+    const T hv2 = fy * m[8] - m[5];
+    const T dy = fy - s.my;
+    const T rho2_y = dy * dy;
+    for (int64_t j = 0; j < n; ++j) {
+        const T fx = static_cast<T>(x0 + j);
+        const T hu0 = fx * m[6] - m[0];
+        const T hu1 = fx * m[7] - m[1];
+        const T hu2 = fx * m[8] - m[2];
+        const T c0 = hu1 * hv2 - hu2 * hv1;
+        const T c1 = hu2 * hv0 - hu0 * hv2;
+        const T c2 = hu0 * hv1 - hu1 * hv0;
+        const bool valid = c2 != T(0);
+        const T c2_safe = valid ? c2 : T(1);
+        const T u = c0 / c2_safe;
+        const T v = c1 / c2_safe;
+        const T rho3 = u * u + v * v;
+        const T dx = fx - s.mx;
+        const T rho2 = inv_sq * (dx * dx + rho2_y);
+        const bool use3d = rho3 <= rho2;
+        const T rho = use3d ? rho3 : rho2;
+        const T z = use3d ? (m[6] * u + m[7] * v + m[8]) : m[8];
+        r.G[j] = fast_exp(T(-0.5) * rho);
+        r.z[j] = z;
+        r.u[j] = u;
+        r.v[j] = v;
+        r.c2[j] = c2_safe;
+        r.use3d[j] = use3d;
+        // The second test: the ray meets the surfel plane nearer than the near plane (or behind
+        // the camera).
+        r.ok[j] = valid & (rho <= s.rho_skip) & !(use3d & (z < near));
     }
-    p.c2 = c2;
-    p.u = c0 / c2;
-    p.v = c1 / c2;
-    const T rho3 = p.u * p.u + p.v * p.v;
-    const T dx = x - s.mx;
-    const T dy = y - s.my;
-    const T rho2 = inv_sq * (dx * dx + dy * dy);
-    p.use3d = rho3 <= rho2;
-    const T rho = p.use3d ? rho3 : rho2;
-    if (rho > s.rho_skip) {
-        return false;
-    }
-    p.G = std::exp(T(-0.5) * rho);
-    const T raw = s.opacity * p.G;
-    p.clamped = raw > alpha_max;
-    p.alpha = p.clamped ? alpha_max : raw;
-    if (p.alpha < alpha_min) {
-        return false;
-    }
-    p.z = p.use3d ? (m[6] * p.u + m[7] * p.v + m[8]) : m[8];
-    // The ray meets the surfel plane nearer than the near plane (or behind the camera).
-    return !(p.use3d && p.z < near);
 }
 
 struct TileGrid {
@@ -367,7 +403,7 @@ void forward_impl(
         std::vector<T> trans(npix_max), acc(npix_max * C), wsum(npix_max), dsum(npix_max), d2sum(npix_max), median(npix_max);
         std::vector<int32_t> last(npix_max), median_pos(npix_max);
         std::vector<uint8_t> done(npix_max);
-        PairEval<T> p;
+        RowEval<T> row;
 
 #pragma omp for schedule(dynamic, 1)
         for (int64_t tile = 0; tile < n_tiles; ++tile) {
@@ -403,31 +439,36 @@ void forward_impl(
                     if (!row_span(s, y, xa, xb, x_lo, x_hi)) {
                         continue;
                     }
-                    for (int64_t x = x_lo; x <= x_hi; ++x) {
-                        const int64_t li = (y - py0) * tw + (x - px0);
-                        if (done[li]) {
+                    eval_row(s, y, x_lo, x_hi - x_lo + 1, inv_sq, near, row);
+                    const int64_t li0 = (y - py0) * tw + (x_lo - px0);
+                    for (int64_t j = 0; j <= x_hi - x_lo; ++j) {
+                        const int64_t li = li0 + j;
+                        if (done[li] || !row.ok[j]) {
                             continue;
                         }
-                        if (!eval_pair(s, static_cast<T>(x), static_cast<T>(y), alpha_min, alpha_max, inv_sq, near, p)) {
+                        const T raw = s.opacity * row.G[j];
+                        const T alpha = raw > alpha_max ? alpha_max : raw;
+                        if (alpha < alpha_min) {
                             continue;
                         }
+                        const T z = row.z[j];
                         const T t_before = trans[li];
-                        const T t_after = t_before * (T(1) - p.alpha);
+                        const T t_after = t_before * (T(1) - alpha);
                         if (t_after < t_min) {
                             done[li] = 1;
                             ++n_done;
                             continue;
                         }
-                        const T w = p.alpha * t_before;
+                        const T w = alpha * t_before;
                         T* a = acc.data() + li * C;
                         for (int64_t c = 0; c < C; ++c) {
                             a[c] += w * color[c];
                         }
                         wsum[li] += w;
-                        dsum[li] += w * p.z;
-                        d2sum[li] += w * p.z * p.z;
+                        dsum[li] += w * z;
+                        d2sum[li] += w * z * z;
                         if (t_before > t_median && t_after <= t_median) {
-                            median[li] = p.z;
+                            median[li] = z;
                             median_pos[li] = e;
                         }
                         trans[li] = t_after;
@@ -559,7 +600,7 @@ void backward_impl(
         std::vector<T> t_final(npix_max), A(npix_max), D(npix_max), D2(npix_max);
         std::vector<int32_t> last(npix_max), median_pos(npix_max);
         std::vector<T> grad(static_cast<size_t>(slot_size));
-        PairEval<T> p;
+        RowEval<T> row;
 
 #pragma omp for schedule(dynamic, 1)
         for (int64_t tile = 0; tile < n_tiles; ++tile) {
@@ -618,15 +659,41 @@ void backward_impl(
                     if (!row_span(s, y, xa, xb, x_lo, x_hi)) {
                         continue;
                     }
-                    for (int64_t x = x_lo; x <= x_hi; ++x) {
-                        const int64_t li = (y - py0) * tw + (x - px0);
-                        if (e >= last[li]) {
+                    bool any = false;
+                    const int64_t li0 = (y - py0) * tw + (x_lo - px0);
+                    for (int64_t j = 0; j <= x_hi - x_lo; ++j) {
+                        any |= e < last[li0 + j];
+                    }
+                    if (!any) {
+                        continue;
+                    }
+                    eval_row(s, y, x_lo, x_hi - x_lo + 1, inv_sq, near, row);
+                    const T fy = static_cast<T>(y);
+                    for (int64_t j = 0; j <= x_hi - x_lo; ++j) {
+                        const int64_t li = li0 + j;
+                        if (e >= last[li] || !row.ok[j]) {
                             continue;
                         }
-                        const T fx = static_cast<T>(x), fy = static_cast<T>(y);
-                        if (!eval_pair(s, fx, fy, alpha_min, alpha_max, inv_sq, near, p)) {
+                        const T fx = static_cast<T>(x_lo + j);
+                        PairEval<T> p;
+                        p.G = row.G[j];
+                        const T raw = s.opacity * p.G;
+                        p.clamped = raw > alpha_max;
+                        p.alpha = p.clamped ? alpha_max : raw;
+                        if (p.alpha < alpha_min) {
                             continue;
                         }
+                        p.z = row.z[j];
+                        p.u = row.u[j];
+                        p.v = row.v[j];
+                        p.c2 = row.c2[j];
+                        p.use3d = row.use3d[j];
+                        p.hu[0] = fx * s.m[6] - s.m[0];
+                        p.hu[1] = fx * s.m[7] - s.m[1];
+                        p.hu[2] = fx * s.m[8] - s.m[2];
+                        p.hv[0] = fy * s.m[6] - s.m[3];
+                        p.hv[1] = fy * s.m[7] - s.m[4];
+                        p.hv[2] = fy * s.m[8] - s.m[5];
                         const T one_minus = T(1) - p.alpha;
                         const T t_before = trans[li] / one_minus;
                         const T w = p.alpha * t_before;
