@@ -108,9 +108,13 @@ def test_training_views_get_the_chart_depth_and_normals_at_their_own_size(front_
     view = TrainView(camera=camera, image=torch.zeros(36, 48, 3), name=chart.name)
     other = TrainView(camera=camera.with_pose(np.eye(4)), image=torch.zeros(36, 48, 3), name="not_a_chart.png")
     supervised, untouched = with_chart_supervision([view, other], charts)
-    assert untouched.depth is None and untouched.normals is None
+    assert untouched.depth is None and untouched.normals is None and untouched.supervision_mask is None
     assert supervised.depth.shape == (36, 48) and supervised.normals.shape == (36, 48, 3)
     finite = torch.isfinite(supervised.depth)
     assert finite.float().mean() > 0.95
     lo, hi = chart.depth.min(), chart.depth.max()
     assert float(supervised.depth[finite].min()) >= lo - 1e-4 and float(supervised.depth[finite].max()) <= hi + 1e-4
+    # Only pixels whose chart began from measured (not hole-filled) depth supervise.
+    mask = supervised.supervision_mask
+    assert 0.0 < float(mask.float().mean()) < 1.0
+    assert abs(float(mask.float().mean()) - float(chart.measured.mean())) < 0.1

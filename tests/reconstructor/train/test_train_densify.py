@@ -9,12 +9,12 @@ import torch
 from g4splat.train.config import TrainConfig
 from g4splat.train.densify import (
     DensificationStats,
+    SurfelTensors,
     append_surfels,
     densify_and_prune,
     keep_surfels,
     reset_opacity,
     split_children,
-    SurfelTensors,
 )
 from g4splat.train.optim import SurfelOptimizer, exponential_lr, scene_extent
 from g4splat.train.surfel_model import SurfelModel
@@ -120,10 +120,10 @@ def test_densify_counts_clone_split_prune_and_keeps_adam_consistent():
     large = make_model(3, scale=0.2, seed=2)  # > 0.01 * extent: split when hot
     faint = make_model(2, scale=0.001, opacity=0.01, seed=3)  # pruned (opacity < 0.05)
     parts = [small, large, faint]
-    model = SurfelModel(*(torch.cat([getattr(p, name).detach() for p in parts]) for name in SurfelModel.PARAMETER_NAMES))
+    model = SurfelModel(*(torch.cat([getattr(p, n).detach() for p in parts]) for n in SurfelModel.PARAMETER_NAMES))
     opt = SurfelOptimizer(model, cfg, extent=EXTENT)
     take_a_step(model, opt)
-    # take_a_step moved the parameters a little; restore exact opacities and scales.
+    # take_a_step moved the parameters a little; restore exact opacities.
     with torch.no_grad():
         model.opacity_logits[:7] = math.log(0.5 / 0.5)
         model.opacity_logits[7:] = math.log(0.01 / 0.99)

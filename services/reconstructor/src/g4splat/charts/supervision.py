@@ -32,8 +32,11 @@ def chart_maps_at(chart: Chart, width: int, height: int) -> tuple[Tensor, Tensor
     depth = torch.from_numpy(chart.depth).float()
     resized, _ = resample_depth(depth, torch.ones_like(depth), width, height)
     maps = torch.cat([torch.from_numpy(chart.normals).float(), torch.from_numpy(chart.measured).float()[..., None]], -1)
-    mode = "area" if width * height < depth.numel() else "bilinear"
-    maps = F.interpolate(maps.permute(2, 0, 1)[None], size=(height, width), mode=mode)[0].permute(1, 2, 0)
+    if width * height < depth.numel():
+        maps = F.interpolate(maps.permute(2, 0, 1)[None], size=(height, width), mode="area")
+    else:
+        maps = F.interpolate(maps.permute(2, 0, 1)[None], size=(height, width), mode="bilinear", align_corners=False)
+    maps = maps[0].permute(1, 2, 0)
     return resized, F.normalize(maps[..., :3], dim=-1), maps[..., 3] >= 0.5
 
 

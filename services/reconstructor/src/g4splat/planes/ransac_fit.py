@@ -128,15 +128,14 @@ def ransac_plane(
         plane = least_squares_plane(x, prior_normal, prior_weight)
         return RansacResult(plane=plane, inliers=np.abs(plane.distances(x)) <= residual)
     scored = x if len(x) <= score_points else x[rng.choice(len(x), score_points, replace=False)]
-    best = (-1, np.inf, 0)
+    counts, costs = [], []
     for start in range(0, len(normals), chunk):
         d = np.abs(scored @ normals[start : start + chunk].T - offsets[start : start + chunk])
-        counts = (d <= residual).sum(axis=0)
-        costs = (np.minimum(d, residual) ** 2).sum(axis=0)
-        for j in range(len(counts)):
-            if counts[j] > best[0] or (counts[j] == best[0] and costs[j] < best[1]):
-                best = (int(counts[j]), float(costs[j]), start + j)
-    n, off = normals[best[2]], offsets[best[2]]
+        counts.append((d <= residual).sum(axis=0))
+        costs.append((np.minimum(d, residual) ** 2).sum(axis=0))
+    # Most inliers first, then the lowest cost, then the earliest hypothesis.
+    best = int(np.lexsort((np.concatenate(costs), -np.concatenate(counts)))[0])
+    n, off = normals[best], offsets[best]
     inliers = np.abs(x @ n - off) <= residual
     plane = Plane(normal=n, offset=float(off), centroid=x[inliers].mean(axis=0))
     for _ in range(refit_rounds):

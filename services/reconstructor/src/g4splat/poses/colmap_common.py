@@ -34,10 +34,17 @@ def extract_sift(
     *,
     camera_model: str,
     camera_mode: Any,
+    focal_length_factor: float | None = None,
 ) -> None:
-    """SIFT features of `names` (files in `image_dir`) into `database`, on the CPU."""
+    """SIFT features of `names` (files in `image_dir`) into `database`, on the CPU.
+
+    `focal_length_factor` times the longer image side is the focal length prior of images
+    without EXIF focal length (None: COLMAP's 1.2).
+    """
     reader = pycolmap.ImageReaderOptions()
     reader.camera_model = camera_model
+    if focal_length_factor is not None:
+        reader.default_focal_length_factor = focal_length_factor
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.max_image_size = config.max_image_size
     extraction.num_threads = config.num_threads

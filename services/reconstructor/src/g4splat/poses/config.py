@@ -54,7 +54,7 @@ class SfmCameraModel(str, Enum):
 
 
 class SfmConfig(FeatureMatchingConfig):
-    """Poses of unposed images: COLMAP incremental mapping (pycolmap), largest model kept."""
+    """Poses of unposed images: COLMAP incremental mapping (pycolmap), the best model kept."""
 
     camera_model: SfmCameraModel = Field(
         SfmCameraModel.SIMPLE_RADIAL, description="Camera model (COLMAP: SIMPLE_RADIAL)."
@@ -63,6 +63,19 @@ class SfmConfig(FeatureMatchingConfig):
         True,
         description="Images of one size share one camera (a video, or photos from one device at one "
         "zoom); COLMAP's default gives each image without EXIF focal length its own.",
+    )
+    focal_length_factor: float = Field(
+        1.2,
+        gt=0,
+        description="Focal length prior, in units of the longer image side, for images without EXIF "
+        "focal length (COLMAP: 1.2, a 45 degree field of view; phones and webcams are nearer 0.8).",
+    )
+    mapping_attempts: int = Field(
+        3,
+        ge=1,
+        description="Incremental mapping runs with different seeds on the same matches; the model "
+        "registering most images wins, then the lowest reprojection error. Self-calibration from a "
+        "poor initial pair can converge to a wrong focal length; a restart rarely repeats it.",
     )
     exhaustive_max_images: int = Field(
         40,

@@ -66,7 +66,7 @@ def pose_unposed_scene(ctx: JobContext, scene: Scene) -> dict[str, Any]:
     if result.unregistered:
         ctx.note(f"SfM left {len(result.unregistered)} of {len(names)} images unregistered (e.g. {result.unregistered[0]})")
     if result.models > 1:
-        ctx.note(f"SfM split the images into {result.models} models; only the largest is kept")
+        ctx.note(f"SfM split the images into {result.models} models; only the one with most images is kept")
     cameras = {c.name: c for c in result.model.cameras}
     split = training_split(names, cameras, config.views, scene.split)
     ctx.report(0.7, "writing the posed scene")

@@ -1,8 +1,10 @@
 """Poses of unposed images by structure from motion: COLMAP (pycolmap) SIFT features,
-exhaustive or sequential + loop-closure matching, incremental mapping; the largest model wins.
+exhaustive or sequential + loop-closure matching, incremental mapping; the best model wins.
 
-COLMAP's files (database.db, pairs.txt, sparse/<k>/) stay in the working folder, and a rerun
-with the same images and settings reads the model back instead of mapping again.
+Mapping runs `mapping_attempts` times with different seeds; the model with most registered
+images and then the lowest reprojection error is kept. COLMAP's files (database.db, pairs.txt,
+sparse/<attempt>/<k>/) stay in the working folder, and a rerun with the same images and
+settings reads the model back instead of mapping again.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ class MatchingMode(str, Enum):
 
 @dataclass(frozen=True)
 class SfmResult:
-    """The largest model COLMAP reconstructed.
+    """The best model COLMAP reconstructed.
 
     Attributes:
         model: cameras of the registered images (as estimated, lens distortion included),
@@ -41,7 +43,7 @@ class SfmResult:
             the input image, OpenCV convention).
         image_names: every input image, in the order given.
         matching: how pairs were chosen; pairs: how many were matched.
-        models: how many separate models COLMAP made (only the largest is kept).
+        models: how many separate models the winning mapping attempt made (one is kept).
     """
 
     model: ColmapModel
@@ -98,7 +100,7 @@ def run_sfm(
         config: features, matching, mapping.
         seed: seeds COLMAP's RANSAC and mapper and the retrieval vocabulary.
     Returns:
-        The largest model, or None when COLMAP could not initialise any (too little overlap
+        The best model, or None when COLMAP could not initialise any (too little overlap
         or texture). Fewer registered images than wanted is the caller's decision.
     Raises:
         ValueError: fewer than two images, or duplicate names.
@@ -137,13 +139,21 @@ def run_sfm(
             config,
             camera_model=config.camera_model.value,
             camera_mode=_camera_mode(pycolmap, image_dir, names, config),
+            focal_length_factor=config.focal_length_factor,
         )
         pairs = _match(pycolmap, database, names, mode, config, seed, work_dir / "pairs.txt")
-        models = pycolmap.incremental_mapping(database, image_dir, sparse, options=_mapping_options(pycolmap, config, len(names), seed))
+        candidates = []
+        for attempt in range(config.mapping_attempts):
+            output = sparse / str(attempt)
+            output.mkdir()
+            options = _mapping_options(pycolmap, config, len(names), seed + attempt)
+            models = pycolmap.incremental_mapping(database, image_dir, output, options=options)
+            candidates += [(_score(model), f"{attempt}/{k}", len(models)) for k, model in models.items()]
     atomic_write_json(record_file, record)
-    best = _largest(models)
-    atomic_write_json(result_file, {"best": best, "models": len(models), "pairs": pairs})
-    return _read_back(work_dir, names, mode, {"best": best, "models": len(models), "pairs": pairs})
+    best = max(candidates, default=None, key=lambda c: c[0])
+    result = {"best": best[1] if best else None, "models": best[2] if best else 0, "pairs": pairs}
+    atomic_write_json(result_file, result)
+    return _read_back(work_dir, names, mode, result)
 
 
 def _camera_mode(pycolmap: Any, image_dir: Path, names: Sequence[str], config: SfmConfig) -> Any:
@@ -207,16 +217,15 @@ def _mapping_options(pycolmap: Any, config: SfmConfig, count: int, seed: int) ->
     return options
 
 
-def _largest(models: dict[int, Any]) -> int | None:
-    if not models:
-        return None
-    return max(models, key=lambda k: (models[k].num_reg_images(), models[k].num_points3D(), -k))
+def _score(model: Any) -> tuple[int, float]:
+    """Larger is better: most registered images, then the lowest mean reprojection error."""
+    return model.num_reg_images(), -model.compute_mean_reprojection_error()
 
 
 def _read_back(work_dir: Path, names: Sequence[str], mode: MatchingMode, result: dict[str, Any]) -> SfmResult | None:
     if result["best"] is None:
         return None
-    model = read_colmap_model(work_dir / "sparse" / str(result["best"]))
+    model = read_colmap_model(work_dir / "sparse" / result["best"])
     return SfmResult(model=model, image_names=tuple(names), matching=mode, pairs=result["pairs"], models=result["models"])
 
 

@@ -15,7 +15,9 @@ from g4splat.train.surfel_model import SurfelModel
 CHECKPOINT_FORMAT = "g4splat-surfels/1"
 
 
-def save_checkpoint(model: SurfelModel, path: str | os.PathLike[str], *, metadata: dict[str, Any] | None = None) -> Path:
+def save_checkpoint(
+    model: SurfelModel, path: str | os.PathLike[str], *, metadata: dict[str, Any] | None = None
+) -> Path:
     """Write `model` (and JSON-like `metadata`, e.g. iterations and seed) to `path` atomically."""
     payload = {"format": CHECKPOINT_FORMAT, "model": model.to_state(), "metadata": dict(metadata or {})}
     return atomic_write_with(path, lambda tmp: torch.save(payload, tmp))

@@ -70,7 +70,14 @@ class DensificationStats:
         return torch.where(self.seen > 0, self.grad_sum / self.seen.clamp(min=1), torch.zeros_like(self.grad_sum))
 
 
-def _swap(optimizer: SurfelOptimizer, model: SurfelModel, name: str, value: Tensor, exp_avg: Tensor | None, exp_avg_sq: Tensor | None) -> None:
+def _swap(
+    optimizer: SurfelOptimizer,
+    model: SurfelModel,
+    name: str,
+    value: Tensor,
+    exp_avg: Tensor | None,
+    exp_avg_sq: Tensor | None,
+) -> None:
     group = optimizer.group(name)
     old = group["params"][0]
     state = optimizer.adam.state.pop(old, None)
@@ -114,7 +121,9 @@ def reset_opacity(optimizer: SurfelOptimizer, model: SurfelModel, max_opacity: f
     reset_parameter(optimizer, model, "opacity_logits", torch.logit(clamped))
 
 
-def _within_budget(clone: Tensor, split: Tensor, grads: Tensor, capacity: int, split_count: int) -> tuple[Tensor, Tensor]:
+def _within_budget(
+    clone: Tensor, split: Tensor, grads: Tensor, capacity: int, split_count: int
+) -> tuple[Tensor, Tensor]:
     cost = clone.long() + split.long() * (split_count - 1)
     if int(cost.sum()) <= capacity:
         return clone, split
@@ -125,7 +134,9 @@ def _within_budget(clone: Tensor, split: Tensor, grads: Tensor, capacity: int, s
     return clone & chosen, split & chosen
 
 
-def split_children(model: SurfelModel, index: Tensor, count: int, divisor: float, generator: torch.Generator | None) -> SurfelTensors:
+def split_children(
+    model: SurfelModel, index: Tensor, count: int, divisor: float, generator: torch.Generator | None
+) -> SurfelTensors:
     """`count` children of each surfel `index` [M] (3DGS split, flattened to the surfel plane).
 
     Children are drawn from the parent's Gaussian in its tangent plane (zero spread along the

@@ -19,7 +19,14 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from g4splat.render import RasterBackend, RasterConfig, RasterOutput, ScreenGradScale, has_cpu_backend, rasterize_surfels
+from g4splat.render import (
+    RasterBackend,
+    RasterConfig,
+    RasterOutput,
+    ScreenGradScale,
+    has_cpu_backend,
+    rasterize_surfels,
+)
 from g4splat.train.config import TrainConfig
 from g4splat.train.densify import DensificationStats, DensifyReport, densify_and_prune, reset_opacity
 from g4splat.train.losses import (
@@ -199,20 +206,24 @@ def compute_losses(
     """
     c = config
     zero = out.rgb.sum() * 0.0
-    rgb = rgb_loss(out.rgb, view.image.to(out.rgb), lambda_dssim=c.lambda_dssim, window=c.ssim_window, sigma=c.ssim_sigma)
+    distortion = normal_consistency = depth_term = depth_normal = normal_prior = curvature = zero
+    depth_order = anisotropy = zero
+    rgb = rgb_loss(
+        out.rgb, view.image.to(out.rgb), lambda_dssim=c.lambda_dssim, window=c.ssim_window, sigma=c.ssim_sigma
+    )
     total = view.weight * rgb
-    terms = dict.fromkeys(("distortion", "normal_consistency", "depth", "depth_normal", "normal_prior", "curvature", "depth_order", "anisotropy"), zero)
 
     lambda_dist = c.dist_weight() if iteration > c.distortion_from else 0.0
     if lambda_dist > 0:
-        terms["distortion"] = depth_distortion_loss(out.distortion, extent)
-        total = total + lambda_dist * terms["distortion"]
+        distortion = depth_distortion_loss(out.distortion, extent)
+        total = total + lambda_dist * distortion
     lambda_normal = c.normal_weight() if iteration > c.normal_consistency_from else 0.0
     if lambda_normal > 0:
-        terms["normal_consistency"] = depth_normal_consistency_loss(out.normals_camera, out.normals_from_depth, out.alpha)
-        total = total + lambda_normal * terms["normal_consistency"]
+        normal_consistency = depth_normal_consistency_loss(out.normals_camera, out.normals_from_depth, out.alpha)
+        total = total + lambda_normal * normal_consistency
 
-    if supervision is not None and c.structure_enabled:
+    s = supervision
+    if s is not None and c.structure_enabled:
         factor = structure_factor(
             iteration,
             initial=c.structure_initial_factor,
@@ -221,29 +232,39 @@ def compute_losses(
             minimum=c.structure_min_factor,
         )
         depth = out.depth_expected[..., 0]
-        s = supervision
-        terms["depth"] = depth_loss(depth, s.depth, s.valid, kind=c.depth_loss_kind, extent=extent)
-        terms["depth_normal"] = normal_prior_loss(out.normals_from_depth, s.normals, s.normals_valid)
-        terms["normal_prior"] = normal_prior_loss(out.normals_camera, s.normals, s.normals_valid)
-        terms["curvature"] = curvature_loss(out.normals_camera, s.curvature)
+        depth_term = depth_loss(depth, s.depth, s.valid, kind=c.depth_loss_kind, extent=extent)
+        depth_normal = normal_prior_loss(out.normals_from_depth, s.normals, s.normals_valid)
+        normal_prior = normal_prior_loss(out.normals_camera, s.normals, s.normals_valid)
+        curvature = curvature_loss(out.normals_camera, s.curvature)
         total = total + factor * (
-            c.structure_depth_weight * terms["depth"]
-            + c.structure_depth_normal_weight * terms["depth_normal"]
-            + c.structure_normal_weight * terms["normal_prior"]
-            + c.structure_curvature_weight * terms["curvature"]
+            c.structure_depth_weight * depth_term
+            + c.structure_depth_normal_weight * depth_normal
+            + c.structure_normal_weight * normal_prior
+            + c.structure_curvature_weight * curvature
         )
         order_weight = step_schedule(iteration, c.depth_order_schedule)
         if order_weight > 0:
-            terms["depth_order"] = depth_order_loss(
+            depth_order = depth_order_loss(
                 depth, s.depth, s.valid, extent=extent, generator=generator,
                 max_shift_ratio=c.depth_order_max_shift_ratio, log_scale=c.depth_order_log_scale,
             )  # fmt: skip
-            total = total + order_weight * terms["depth_order"]
+            total = total + order_weight * depth_order
 
     if c.lambda_anisotropy > 0:
-        terms["anisotropy"] = anisotropy_loss(model.scales, c.anisotropy_max_ratio)
-        total = total + c.lambda_anisotropy * terms["anisotropy"]
-    return LossTerms(rgb=rgb, total=total, **terms)
+        anisotropy = anisotropy_loss(model.scales, c.anisotropy_max_ratio)
+        total = total + c.lambda_anisotropy * anisotropy
+    return LossTerms(
+        rgb=rgb,
+        distortion=distortion,
+        normal_consistency=normal_consistency,
+        depth=depth_term,
+        depth_normal=depth_normal,
+        normal_prior=normal_prior,
+        curvature=curvature,
+        depth_order=depth_order,
+        anisotropy=anisotropy,
+        total=total,
+    )
 
 
 def _render(model: SurfelModel, pv: _PreparedView, background: Tensor, raster: RasterConfig) -> RasterOutput:
@@ -358,7 +379,8 @@ def train_surfels(
             record = HistoryRecord(iteration=it, losses=terms.values(), num_surfels=model.num_surfels)
             history.append(record)
             if progress is not None:
-                progress(it / c.iterations, f"iteration {it}/{c.iterations}: loss {record.losses.total:.4f}, {record.num_surfels} surfels")
+                message = f"iteration {it}/{c.iterations}: loss {record.losses.total:.4f}, {record.num_surfels} surfels"
+                progress(it / c.iterations, message)
 
     last = LossValues()
     if done:
