@@ -103,7 +103,9 @@ def test_undistorted_pixels_show_what_the_raw_image_showed(distorted_scene, tmp_
         original = np.asarray(Image.open(root / "images" / raw.name)).astype(float)
 
         def sample(image, pixels):
-            return np.stack([ndimage.map_coordinates(image[..., c], [pixels[:, 1], pixels[:, 0]], order=1) for c in range(3)], 1)
+            return np.stack(
+                [ndimage.map_coordinates(image[..., c], [pixels[:, 1], pixels[:, 0]], order=1) for c in range(3)], 1
+            )
 
         truth = sample(original, raw_projection(raw, points[inside]))
         error = np.abs(sample(ingested, uv[inside]) - truth).mean()

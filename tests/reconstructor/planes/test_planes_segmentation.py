@@ -106,19 +106,19 @@ def test_tiny_random_sam_loads_offline_and_yields_masks(tmp_path, monkeypatch):
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
     save_tiny_sam(tmp_path / "sam")
     # A random network's scores are meaningless: accept every mask, keep the NMS.
-    config = SamConfig(points_per_side=4, points_per_batch=5, pred_iou_threshold=0.0, stability_threshold=0.0)
+    config = SamConfig(points_per_side=3, points_per_batch=5, pred_iou_threshold=0.0, stability_threshold=0.0)
     planes = PlanesConfig(segmentation=SegmentationBackend.SAM, weights_dir=tmp_path, sam=config)
     segmenter = make_segmenter(planes)
     assert isinstance(segmenter, SamSegmenter)
     image = (np.random.default_rng(0).uniform(0, 255, (H, W, 3))).astype(np.uint8)
     masks = segmenter.segment(image, facing_normals())
     assert masks.dtype == bool and masks.ndim == 3 and masks.shape[1:] == (H, W)
-    assert 1 <= len(masks) <= 3 * 16
+    assert 1 <= len(masks) <= 3 * 9
     assert masks.reshape(len(masks), -1).any(axis=1).all(), "empty masks are dropped"
     boxes = mask_boxes(masks)
     assert len(box_nms(boxes, np.ones(len(masks)), 0.8)) == len(masks), "survivors do not overlap above 0.8"
     # Its logits are all near 0, so no mask survives the default stability filter (0.85).
-    strict = SamSegmenter.load(tmp_path / "sam", SamConfig(points_per_side=4, pred_iou_threshold=0.0))
+    strict = SamSegmenter(segmenter.model, segmenter.processor, SamConfig(points_per_side=2, pred_iou_threshold=0.0))
     assert len(strict.segment(image, facing_normals())) == 0
 
 

@@ -23,7 +23,20 @@ def test_run_on_unposed_room_photos_makes_a_mesh(tmp_path, capsys):
     room = tmp_path / "room"
     # The bedroom: the living room's default path opens with a low-parallax sweep over brick and
     # diamond patterns on which SfM bends by up to 13 degrees (any resolution tried).
-    synth = ["scene", "synth", "--out", str(room), "--kind", "bedroom", "--views", "24", "--width", "320", "--height", "240"]
+    synth = [
+        "scene",
+        "synth",
+        "--out",
+        str(room),
+        "--kind",
+        "bedroom",
+        "--views",
+        "24",
+        "--width",
+        "320",
+        "--height",
+        "240",
+    ]
     assert main(synth) == 0
     photos = tmp_path / "photos"
     shutil.copytree(room / "images", photos)

@@ -46,7 +46,13 @@ def sfm_like(tmp_path_factory):
         observations[cam.name], keypoints[cam.name] = np.flatnonzero(seen) + 1, uv[seen]
     points = SparsePoints(xyz=xyz, rgb=np.zeros((2000, 3)), error=np.zeros(2000), ids=np.arange(1, 2001))
     model = ColmapModel(cameras=cams, points=points, observations=observations, keypoints=keypoints)
-    result = SfmResult(model=model, image_names=tuple(c.name for c in cams) + ("lost.png",), matching=MatchingMode.EXHAUSTIVE, pairs=6, models=1)
+    result = SfmResult(
+        model=model,
+        image_names=tuple(c.name for c in cams) + ("lost.png",),
+        matching=MatchingMode.EXHAUSTIVE,
+        pairs=6,
+        models=1,
+    )
     return root, result, xyz
 
 
@@ -60,7 +66,9 @@ def test_the_sfm_scene_is_pinhole_and_consistent(sfm_like, tmp_path):
     assert posed.metadata == {"kind": "box"}, "SfM's frame is not the input's metric frame"
     model = read_colmap_model(tmp_path / POSED_SCENE_DIR / "sparse" / "0")
     seen_by_train = set(result.model.observations[names[0]]) & set(result.model.observations[names[1]])
-    assert set(model.points.ids.tolist()) == seen_by_train and summary["points_seen_by_train_views"] == len(seen_by_train)
+    assert set(model.points.ids.tolist()) == seen_by_train and summary["points_seen_by_train_views"] == len(
+        seen_by_train
+    )
     by_id = {int(i): k for k, i in enumerate(model.points.ids)}
     for cam in model.cameras:
         assert cam.distortion is None

@@ -7,8 +7,8 @@ from scipy.spatial.transform import Rotation
 
 from g4splat.poses.config import SceneFrameConfig
 from g4splat.poses.up_and_scale import (
-    SceneFrame,
     ScaleSource,
+    SceneFrame,
     UpSource,
     estimate_scene_frame,
     mean_camera_up,
@@ -53,20 +53,39 @@ def room(seed: int, *, floor: bool = True, pitch_degrees: float = 25.0):
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_up_is_the_floor_normal_not_the_tilted_camera_up(seed):
+def test_up_comes_from_floor_and_walls_not_the_tilted_camera_up(seed):
     cams, points, up, _ = room(seed)
     assert angle_degrees(mean_camera_up(cams), up) > 15, "handheld cameras pitch: their up is off"
     frame = estimate_scene_frame(cams, points, SceneFrameConfig(), seed=seed)
-    assert frame.up_source is UpSource.FLOOR_PLANE
+    assert frame.up_source is UpSource.PLANES and frame.planes == 4
     assert angle_degrees(frame.up, up) < 1.0
-    assert frame.plane_fraction > 0.25
+    assert frame.plane_fraction > 0.8
 
 
-def test_without_a_floor_the_camera_up_is_the_fallback():
-    cams, points, up, _ = room(3, floor=False, pitch_degrees=0.0)
-    frame = estimate_scene_frame(cams, points, SceneFrameConfig(), seed=0)
-    assert frame.up_source is UpSource.CAMERA_UP
-    assert angle_degrees(frame.up, up) < 1.0
+def test_walls_alone_give_up_and_a_cloud_without_planes_falls_back_to_the_cameras():
+    cams, points, up, rotation = room(3, floor=False)
+    walls = estimate_scene_frame(cams, points, SceneFrameConfig(), seed=0)
+    assert walls.up_source is UpSource.PLANES and angle_degrees(walls.up, up) < 1.0
+    blob = np.random.default_rng(0).normal(0, 1, (3000, 3)) + rotation @ [2.5, 2.0, 1.0]
+    fallback = estimate_scene_frame(cams, blob, SceneFrameConfig(), seed=0)
+    assert fallback.up_source is UpSource.CAMERA_UP
+    np.testing.assert_allclose(fallback.up, mean_camera_up(cams))
+
+
+def test_rows_of_wallpaper_features_do_not_tilt_the_up_direction():
+    """Periodic wallpaper puts features in horizontal rows; a tilted plane through rows on two
+    walls collects more of them than a sparsely textured floor holds."""
+    rng = np.random.default_rng(7)
+    height = rng.choice(np.arange(0.1, 2.6, 0.15), 12000)
+    along = rng.uniform(0, 1, 12000)
+    wall = rng.integers(0, 4, 12000)
+    corners = np.array([[0, 0], [5, 0], [5, 4], [0, 4], [0, 0]], dtype=float)
+    xy = corners[wall] + along[:, None] * (corners[wall + 1] - corners[wall])
+    floor = np.c_[rng.uniform(0, 5, (300, 2)), np.zeros(300)]
+    points = np.concatenate([np.c_[xy, height], floor]) + rng.normal(0, 0.003, (12300, 3))
+    cams, _, up, rotation = room(8)
+    frame = estimate_scene_frame(cams, points @ rotation.T, SceneFrameConfig(), seed=0)
+    assert frame.up_source is UpSource.PLANES and angle_degrees(frame.up, up) < 1.0
 
 
 def test_scale_follows_the_scene_units_and_metric_scenes_keep_metres():

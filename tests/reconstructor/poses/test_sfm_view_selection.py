@@ -53,7 +53,9 @@ def test_an_input_split_keeps_its_test_views_out_of_training():
 
 
 def test_points_seen_by_keeps_points_the_training_views_support():
-    points = SparsePoints(xyz=np.arange(15.0).reshape(5, 3), rgb=np.zeros((5, 3)), error=np.zeros(5), ids=[1, 2, 3, 4, 5])
+    points = SparsePoints(
+        xyz=np.arange(15.0).reshape(5, 3), rgb=np.zeros((5, 3)), error=np.zeros(5), ids=[1, 2, 3, 4, 5]
+    )
     observations = {"a": np.array([1, 2, 3]), "b": np.array([1, 2, 4]), "c": np.array([3, 4, 5]), "d": np.array([5])}
     keypoints = {n: np.c_[ids, ids].astype(float) for n, ids in observations.items()}
     kept = points_seen_by(points, observations, keypoints, ["a", "b"])

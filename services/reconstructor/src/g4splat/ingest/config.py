@@ -46,9 +46,7 @@ class IngestConfig(BaseModel):
     min_images: int = Field(
         2, ge=2, description="Fewer readable images than this is an error (two views are one stereo pair)."
     )
-    jpeg_quality: int = Field(
-        95, ge=50, le=100, description="JPEG quality of resized photos and video keyframes."
-    )
+    jpeg_quality: int = Field(95, ge=50, le=100, description="JPEG quality of resized photos and video keyframes.")
     max_unpacked_bytes: int = Field(
         8 << 30, ge=1 << 20, description="A zip that unpacks to more than this many bytes is refused."
     )

@@ -85,8 +85,7 @@ def _require_images(count: int, config: IngestConfig, what: str, skipped: Sequen
         return
     unreadable = f" ({len(skipped)} could not be decoded, e.g. {skipped[0]})" if skipped else ""
     raise UserError(
-        f"{what} gives {count} usable images{unreadable}; at least {config.min_images} overlapping "
-        "photos are needed",
+        f"{what} gives {count} usable images{unreadable}; at least {config.min_images} overlapping photos are needed",
         code="too_few_images",
     )
 
@@ -137,7 +136,9 @@ def build_from_photos(
         sizes.add((view.rgb.shape[1], view.rgb.shape[0]))
         resized += view.resized
     _require_images(len(names), config, "the photo folder", skipped)
-    return IngestResult(InputKind.IMAGE_FOLDER, from_zip, tuple(names), None, resized, 0, tuple(skipped), tuple(sorted(sizes)))
+    return IngestResult(
+        InputKind.IMAGE_FOLDER, from_zip, tuple(names), None, resized, 0, tuple(skipped), tuple(sorted(sizes))
+    )
 
 
 def build_from_video(
@@ -153,7 +154,12 @@ def build_from_video(
         write_photo(images / name, view.rgb, jpeg_quality=config.jpeg_quality)
         names.append(name)
         records.append(
-            {"name": name, "frame": frame.index, "time_s": round(frame.time_s, 4), "sharpness": round(frame.sharpness, 3)}
+            {
+                "name": name,
+                "frame": frame.index,
+                "time_s": round(frame.time_s, 4),
+                "sharpness": round(frame.sharpness, 3),
+            }
         )
         sizes.add((view.rgb.shape[1], view.rgb.shape[0]))
         resized += view.resized
@@ -171,13 +177,24 @@ def _read_scene(root: Path) -> Scene:
 
 
 def build_from_scene(
-    root: Path, build: Path, config: IngestConfig, report: Report, note: Callable[[str], None], *, from_zip: bool = False
+    root: Path,
+    build: Path,
+    config: IngestConfig,
+    report: Report,
+    note: Callable[[str], None],
+    *,
+    from_zip: bool = False,
 ) -> IngestResult:
     """The scene folder at `root` at the working resolution, pinhole, with its split files,
     metadata and ground truth (depth maps follow their images; the mesh is linked)."""
     scene = _read_scene(root)
     model = None
-    if scene.cameras is not None and scene.points is not None and len(scene.points) and is_colmap_model(root / SPARSE_MODEL_DIR):
+    if (
+        scene.cameras is not None
+        and scene.points is not None
+        and len(scene.points)
+        and is_colmap_model(root / SPARSE_MODEL_DIR)
+    ):
         model = read_colmap_model(root / SPARSE_MODEL_DIR)
     images = build / "images"
     images.mkdir(parents=True)

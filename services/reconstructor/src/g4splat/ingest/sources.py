@@ -100,7 +100,9 @@ def _resolve_folder(folder: Path, label: str) -> ResolvedInput:
     folders = [p for p in entries if p.is_dir()]
     others = tuple(p.name for p in entries if p.is_file() and p not in photos and p not in videos)
     if photos:
-        return ResolvedInput(InputKind.IMAGE_FOLDER, folder, photos=photos, ignored=others + tuple(v.name for v in videos))
+        return ResolvedInput(
+            InputKind.IMAGE_FOLDER, folder, photos=photos, ignored=others + tuple(v.name for v in videos)
+        )
     if len(videos) == 1:
         return ResolvedInput(InputKind.VIDEO, videos[0], ignored=others)
     if len(folders) == 1 and not videos:

@@ -49,9 +49,7 @@ def working_view(rgb: np.ndarray, camera: Camera | None, max_side: int) -> Worki
     """
     height, width = rgb.shape[:2]
     if camera is not None and (camera.width, camera.height) != (width, height):
-        raise ValueError(
-            f"image {camera.name!r} is {width}x{height} but its camera is {camera.width}x{camera.height}"
-        )
+        raise ValueError(f"image {camera.name!r} is {width}x{height} but its camera is {camera.width}x{camera.height}")
     size = working_size(width, height, max_side)
     resized = size != (width, height)
     pixels = resize_rgb(rgb, size)

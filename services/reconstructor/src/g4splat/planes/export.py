@@ -96,9 +96,12 @@ def write_overlays(folder: Path, views: Sequence[PlaneView], masks: Mapping[str,
 
 
 def plane_points(
-    views: Sequence[PlaneView], masks: Mapping[str, PlaneMasks], depths: Mapping[str, PlaneAwareDepth],
-    planes: ScenePlanes, per_view: int = 50_000,
-) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    views: Sequence[PlaneView],
+    masks: Mapping[str, PlaneMasks],
+    depths: Mapping[str, PlaneAwareDepth],
+    planes: ScenePlanes,
+    per_view: int = 50_000,
+) -> tuple[np.ndarray, np.ndarray]:
     """(points [N, 3], colours [N, 3] uint8): every view's plane pixels lifted with its
     plane-aware depth, at most `per_view` per view, coloured by global plane."""
     xyz, rgb = [], []

@@ -141,8 +141,13 @@ class _LiftedView:
         return cls(points=lifted[ok], labels=masks.labels[ok])
 
 
-def _fit_points(plane: GlobalPlane, lifted: Mapping[str, _LiftedView], masks: Mapping[str, PlaneMasks],
-                views: Mapping[str, PlaneView], config: PlanesConfig) -> tuple[list[np.ndarray], list[np.ndarray]]:  # fmt: skip
+def _fit_points(
+    plane: GlobalPlane,
+    lifted: Mapping[str, _LiftedView],
+    masks: Mapping[str, PlaneMasks],
+    views: Mapping[str, PlaneView],
+    config: PlanesConfig,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
     points, normals = [], []
     for ref in plane.members:
         mine = lifted[ref.view].points[lifted[ref.view].labels == ref.local_id]
@@ -170,9 +175,16 @@ AREA_CELL_M = 0.02
 """Cell side (metres, times the unit scale) of `support_area`."""
 
 
-def fit_plane(plane: GlobalPlane, views: Mapping[str, PlaneView], masks: Mapping[str, PlaneMasks],
-              config: PlanesConfig, *, unit_scale: float, seed: int,
-              lifted: Mapping[str, _LiftedView] | None = None) -> FittedPlane:  # fmt: skip
+def fit_plane(
+    plane: GlobalPlane,
+    views: Mapping[str, PlaneView],
+    masks: Mapping[str, PlaneMasks],
+    config: PlanesConfig,
+    *,
+    unit_scale: float,
+    seed: int,
+    lifted: Mapping[str, _LiftedView] | None = None,
+) -> FittedPlane:
     """RANSAC on the members' multi-view pixels, refitted toward the members' mean normal.
 
     `lifted` caches each view's usable pixels across planes (built here when None)."""
@@ -234,9 +246,13 @@ def fit_scene_planes(
     for i, view in enumerate(views):
         report(0.5 * i / max(len(views), 1), f"associate {view.name}")
         local += view_local_planes(
-            view.name, view.camera, view.depth, masks[view.name].labels, points,
+            view.name,
+            view.camera,
+            view.depth,
+            masks[view.name].labels,
+            points,
             depth_tolerance=config.merge.depth_tolerance,
-        )  # fmt: skip
+        )
     membership = merge_planes(local, points, config.merge, unit_scale=unit_scale, previous=previous)
     lifted = {v.name: _LiftedView.of(v, masks[v.name], config.fit.min_views) for v in views}
     fitted = []

@@ -116,9 +116,13 @@ class PlanesStage:
             ctx.report(0.3 * i / len(views), f"plane masks of {view.name}")
             masks[view.name] = detect_planes(view, segmenter, config, seed=ctx.seed)
         planes = fit_scene_planes(
-            views, masks, config, unit_scale=unit_scale, seed=ctx.seed,
+            views,
+            masks,
+            config,
+            unit_scale=unit_scale,
+            seed=ctx.seed,
             progress=lambda fraction, message: ctx.report(0.3 + 0.5 * fraction, message),
-        )  # fmt: skip
+        )
         ctx.report(0.8, "plane-aware depth")
         folder = ctx.stage_dir(self.name)
         depths, entries = {}, []
@@ -127,16 +131,18 @@ class PlanesStage:
             depths[view.name] = depth
             on_plane = depth.source == DepthSource.PLANE
             curvature = np.where(on_plane, 0.0, chart_curvature[view.name]).astype(np.float32)
-            save_view(ctx.out_dir, ViewPlaneDepth(view.name, masks[view.name].labels, depth.depth,
-                                                  depth.normals, curvature, depth.source))  # fmt: skip
+            published = ViewPlaneDepth(
+                view.name, masks[view.name].labels, depth.depth, depth.normals, curvature, depth.source
+            )
+            save_view(ctx.out_dir, published)
+            alignment = depth.alignment
             entries.append(
                 {
                     "name": view.name,
                     "local_planes": masks[view.name].count,
                     "source_fractions": {s.name.lower(): round(float((depth.source == s).mean()), 4) for s in DepthSource},
-                    "initial_alignment": None if depth.alignment is None else
-                    {"scale": depth.alignment.scale, "shift": depth.alignment.shift},
-                }  # fmt: skip
+                    "initial_alignment": None if alignment is None else {"scale": alignment.scale, "shift": alignment.shift},
+                }
             )
         planes.membership.save(membership_path(ctx.out_dir))
         ctx.report(0.9, "exports")

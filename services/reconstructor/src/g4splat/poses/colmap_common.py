@@ -19,9 +19,7 @@ def load_pycolmap() -> Any:
     try:
         import pycolmap
     except ImportError as err:
-        raise ImportError(
-            "poses need pycolmap: pip install 'g4splat-reconstructor[geometry]' (pycolmap)"
-        ) from err
+        raise ImportError("poses need pycolmap: pip install 'g4splat-reconstructor[geometry]' (pycolmap)") from err
     return pycolmap
 
 

@@ -119,7 +119,7 @@ class SfmConfig(FeatureMatchingConfig):
 
 
 class SceneFrameConfig(BaseModel):
-    """The up direction (dominant horizontal plane of the sparse points) and the scale of a scene
+    """The up direction (from the dominant planes of the sparse points) and the scale of a scene
     whose units are unknown. Engineering choices, not from the papers."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -127,19 +127,26 @@ class SceneFrameConfig(BaseModel):
     plane_inlier_ratio: float = Field(
         0.01,
         gt=0,
-        description="RANSAC inlier distance of the floor plane as a fraction of the median "
+        description="RANSAC inlier distance of a plane as a fraction of the median "
         "camera-to-point distance (2 cm at 2 m).",
     )
-    ransac_iterations: int = Field(1000, ge=10, description="Plane hypotheses tried.")
-    max_floor_tilt_degrees: float = Field(
+    ransac_iterations: int = Field(1000, ge=10, description="Plane hypotheses tried per plane.")
+    max_planes: int = Field(4, ge=1, description="Dominant planes extracted (floor, walls, ...).")
+    min_plane_fraction: float = Field(
+        0.05, gt=0, le=1, description="A dominant plane holds at least this fraction of the points."
+    )
+    max_tilt_degrees: float = Field(
         35.0,
         gt=0,
-        lt=90,
-        description="A floor (or ceiling, table) plane's normal lies within this angle of the mean "
-        "camera up direction (handheld cameras pitch by tens of degrees).",
+        lt=45,
+        description="A plane counts as horizontal (vertical) when its normal is within this angle of "
+        "(perpendicular to) the mean camera up; handheld cameras pitch by tens of degrees.",
     )
-    min_floor_fraction: float = Field(
-        0.05, gt=0, le=1, description="A floor plane holds at least this fraction of the points."
+    camera_up_weight: float = Field(
+        0.01,
+        ge=0,
+        description="Weight of the mean camera up against the planes (relative to all their inliers); "
+        "it only settles the directions the planes leave free.",
     )
     typical_depth_m: float = Field(
         2.0,

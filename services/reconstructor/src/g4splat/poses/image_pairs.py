@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+
 _VOCABULARY_SAMPLE = 20_000
 """Descriptors the vocabulary is clustered from (a random subset when there are more)."""
 _KMEANS_ITERATIONS = 8

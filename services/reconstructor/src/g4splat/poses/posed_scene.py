@@ -64,7 +64,9 @@ def pose_unposed_scene(ctx: JobContext, scene: Scene) -> dict[str, Any]:
             code="sfm_failed",
         )
     if result.unregistered:
-        ctx.note(f"SfM left {len(result.unregistered)} of {len(names)} images unregistered (e.g. {result.unregistered[0]})")
+        ctx.note(
+            f"SfM left {len(result.unregistered)} of {len(names)} images unregistered (e.g. {result.unregistered[0]})"
+        )
     if result.models > 1:
         ctx.note(f"SfM split the images into {result.models} models; only the one with most images is kept")
     cameras = {c.name: c for c in result.model.cameras}
@@ -124,7 +126,9 @@ def write_sfm_scene(
         cameras.append(view.camera)
         keypoints[name] = working_keypoints(model.keypoints[name], raw, view)
     supported = points_seen_by(model.points, model.observations, keypoints, split.train)
-    write_colmap_text(build / SPARSE_MODEL_DIR, cameras, supported.points, *_finite(supported.observations, supported.keypoints))
+    write_colmap_text(
+        build / SPARSE_MODEL_DIR, cameras, supported.points, *_finite(supported.observations, supported.keypoints)
+    )
     write_split(build / "split.json", split)
     metadata = {k: v for k, v in source.metadata.items() if k not in _FRAME_KEYS}
     if metadata:

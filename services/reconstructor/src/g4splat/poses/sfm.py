@@ -226,7 +226,9 @@ def _read_back(work_dir: Path, names: Sequence[str], mode: MatchingMode, result:
     if result["best"] is None:
         return None
     model = read_colmap_model(work_dir / "sparse" / result["best"])
-    return SfmResult(model=model, image_names=tuple(names), matching=mode, pairs=result["pairs"], models=result["models"])
+    return SfmResult(
+        model=model, image_names=tuple(names), matching=mode, pairs=result["pairs"], models=result["models"]
+    )
 
 
 def _inputs_record(image_dir: Path, names: Sequence[str], config: SfmConfig, seed: int) -> dict[str, Any]:

@@ -126,10 +126,14 @@ class PosesStage:
             "train_views": train,
             "test_views": len(test),
             "undistorted": sum(v.image_path.parent == undistorted_dir for v in train_views + test_views),
-            "pose_source": "sfm" if sfm else ("sparse/0" if (scene.root / "sparse" / "0").is_dir() else "transforms.json"),
+            "pose_source": "sfm" if sfm else _given_pose_source(scene),
             **({"sfm": sfm} if sfm else {}),
             "scene_frame": frame.to_json(),
         }
+
+
+def _given_pose_source(scene: Scene) -> str:
+    return "sparse/0" if (scene.root / "sparse" / "0").is_dir() else "transforms.json"
 
 
 def _read_scene(scene_dir: Path) -> Scene:

@@ -5,10 +5,13 @@ first baseline was. Later stages need "up" (floor and ceiling planes, gravity-al
 and thresholds in metres: `scale_threshold(metres, frame)` turns a metre value into scene
 units. Metric scenes (scene.json `"scale": "metres"`) use a factor of 1.
 
-The up direction is the normal of the dominant horizontal plane of the sparse points (the
-floor, a table or the ceiling), found by RANSAC among planes within `max_floor_tilt_degrees`
-of the mean camera up, and signed to agree with it. The cameras' mean up (their -y axis) is
-the fallback when no such plane holds enough points.
+The up direction comes from the dominant planes of the sparse points (sequential RANSAC):
+parallel to the normals of horizontal ones (the floor, table tops, the ceiling) and
+perpendicular to those of vertical ones (walls), horizontal and vertical judged against the
+cameras' mean up (their -y axis), which also gives the sign. Walls matter: on a sparse capture
+the floor often holds few features, and periodic wallpaper lines up features in rows that a
+single tilted plane can collect by chance; the walls' own planes are large and unambiguous.
+The mean camera up is the fallback when no plane is large enough.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ _RANSAC_MAX_POINTS = 20_000
 
 class UpSource(str, Enum):
     SCENE_METADATA = "scene.json"
-    FLOOR_PLANE = "floor_plane"
+    PLANES = "planes"
     CAMERA_UP = "camera_up"
 
 
@@ -54,7 +57,8 @@ class SceneFrame:
         median_depth: median camera-to-point z distance, scene units (0 without points).
         camera_extent: diameter of the camera centres' bounding sphere about their mean,
             scene units.
-        plane_fraction: share of the points on the plane that gave `up` (0 for other sources).
+        plane_fraction: share of the points on the dominant planes (0 unless from planes).
+        planes: how many horizontal or vertical planes gave `up` (0 unless from planes).
     """
 
     up: np.ndarray
@@ -64,6 +68,7 @@ class SceneFrame:
     median_depth: float
     camera_extent: float
     plane_fraction: float = 0.0
+    planes: int = 0
 
     @property
     def metric(self) -> bool:
@@ -79,6 +84,7 @@ class SceneFrame:
             "median_depth": self.median_depth,
             "camera_extent": self.camera_extent,
             "plane_fraction": self.plane_fraction,
+            "planes": self.planes,
         }
 
     @classmethod
@@ -91,6 +97,7 @@ class SceneFrame:
             median_depth=float(doc["median_depth"]),
             camera_extent=float(doc["camera_extent"]),
             plane_fraction=float(doc.get("plane_fraction", 0.0)),
+            planes=int(doc.get("planes", 0)),
         )
 
     def save(self, out_dir: Path) -> Path:
@@ -151,29 +158,19 @@ def median_view_depth(points: np.ndarray, cameras: Sequence[Camera]) -> float:
     return float(np.median(per_camera)) if per_camera else 0.0
 
 
-def fit_horizontal_plane(
-    points: np.ndarray,
-    up_hint: np.ndarray,
-    *,
-    threshold: float,
-    max_tilt_degrees: float,
-    iterations: int,
-    rng: np.random.Generator,
-) -> Plane | None:
-    """The plane with most inliers among those within `max_tilt_degrees` of `up_hint` (RANSAC),
-    refined by least squares on its inliers; the normal is signed to agree with `up_hint`.
+def fit_plane(points: np.ndarray, threshold: float, iterations: int, rng: np.random.Generator) -> Plane | None:
+    """The plane with most inliers among `iterations` random 3-point hypotheses (RANSAC),
+    refined by least squares on its inliers.
 
     Args:
-        points: [N, 3]; up_hint: [3] unit vector; threshold: inlier distance (scene units);
-        iterations: hypotheses tried; rng: seeds the sampling.
+        points: [N, 3]; threshold: inlier distance (scene units); rng: seeds the sampling.
     Returns:
-        The plane with `inliers` over all N points, or None when no hypothesis qualifies.
+        The plane with `inliers` over all N points, or None with fewer than 3 points.
     """
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(pts) < 3:
         return None
     scored = pts if len(pts) <= _RANSAC_MAX_POINTS else pts[rng.choice(len(pts), _RANSAC_MAX_POINTS, replace=False)]
-    min_cos = np.cos(np.radians(max_tilt_degrees))
     best_count, best = 0, None
     for start in range(0, iterations, _RANSAC_CHUNK):
         m = min(_RANSAC_CHUNK, iterations - start)
@@ -181,27 +178,87 @@ def fit_horizontal_plane(
         normals = np.cross(b - a, c - a)
         norms = np.linalg.norm(normals, axis=1)
         ok = norms > 1e-12
-        normals[ok] /= norms[ok, None]
-        ok &= np.abs(normals @ up_hint) >= min_cos
         if not ok.any():
             continue
-        normals, offsets = normals[ok], np.einsum("ij,ij->i", normals[ok], a[ok])
+        normals = normals[ok] / norms[ok, None]
+        offsets = np.einsum("ij,ij->i", normals, a[ok])
         counts = (np.abs(scored @ normals.T - offsets) < threshold).sum(axis=0)
         k = int(np.argmax(counts))
         if counts[k] > best_count:
-            best_count, best = int(counts[k]), (normals[k], offsets[k])
+            best_count, best = int(counts[k]), (normals[k], float(offsets[k]))
     if best is None:
         return None
     normal, offset = best
     inliers = np.abs(pts @ normal - offset) < threshold
     centroid = pts[inliers].mean(axis=0)
-    refined = np.linalg.svd(pts[inliers] - centroid, full_matrices=False)[2][2]
-    if np.abs(refined @ up_hint) >= min_cos:
-        normal, offset = refined, float(refined @ centroid)
-        inliers = np.abs(pts @ normal - offset) < threshold
-    if normal @ up_hint < 0:
-        normal, offset = -normal, -offset
-    return Plane(normal=normal, offset=float(offset), inliers=inliers)
+    normal = np.linalg.svd(pts[inliers] - centroid, full_matrices=False)[2][2]
+    offset = float(normal @ centroid)
+    return Plane(normal=normal, offset=offset, inliers=np.abs(pts @ normal - offset) < threshold)
+
+
+def dominant_planes(
+    points: np.ndarray,
+    *,
+    threshold: float,
+    iterations: int,
+    max_planes: int,
+    min_inliers: int,
+    rng: np.random.Generator,
+) -> list[Plane]:
+    """Up to `max_planes` planes, largest first, each found by `fit_plane` among the points the
+    previous ones left; a plane with fewer than `min_inliers` inliers ends the search.
+
+    Returns:
+        Planes whose `inliers` index all N points (disjoint between planes).
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    free = np.ones(len(pts), dtype=bool)
+    planes: list[Plane] = []
+    while len(planes) < max_planes and free.sum() >= max(min_inliers, 3):
+        plane = fit_plane(pts[free], threshold, iterations, rng)
+        if plane is None or plane.inliers.sum() < min_inliers:
+            break
+        inliers = np.zeros(len(pts), dtype=bool)
+        inliers[np.flatnonzero(free)[plane.inliers]] = True
+        planes.append(Plane(normal=plane.normal, offset=plane.offset, inliers=inliers))
+        free &= ~inliers
+    return planes
+
+
+def up_from_planes(
+    planes: Sequence[Plane], hint: np.ndarray, *, max_tilt_degrees: float, hint_weight: float
+) -> tuple[np.ndarray, int] | None:
+    """The up direction that indoor planes agree on: parallel to horizontal planes' normals
+    (floor, table tops, ceiling: within `max_tilt_degrees` of `hint`) and perpendicular to
+    vertical planes' (walls: within `max_tilt_degrees` of perpendicular to `hint`).
+
+    Maximises u^T (sum_h w_h n_h n_h^T - sum_v w_v n_v n_v^T + hint_weight W hint hint^T) u over
+    unit u, with w the planes' inlier counts and W their sum: the small `hint` term only
+    settles what the planes leave free (a single wall fixes one direction of tilt, not both).
+
+    Returns:
+        (up [3] signed to agree with `hint`, number of planes used), or None when no plane is
+        horizontal or vertical.
+    """
+    limit = np.sin(np.radians(max_tilt_degrees))
+    M = np.zeros((3, 3))
+    used = 0
+    for plane in planes:
+        n, w = plane.normal, float(plane.inliers.sum())
+        along = abs(float(n @ hint))
+        if np.sqrt(max(0.0, 1.0 - along**2)) <= limit:
+            M += w * np.outer(n, n)
+        elif along <= limit:
+            M -= w * np.outer(n, n)
+        else:
+            continue
+        used += 1
+    if not used:
+        return None
+    total = float(sum(p.inliers.sum() for p in planes))
+    M += hint_weight * total * np.outer(hint, hint)
+    up = np.linalg.eigh(M)[1][:, -1]
+    return (up if up @ hint >= 0 else -up), used
 
 
 def estimate_scene_frame(
@@ -237,16 +294,18 @@ def estimate_scene_frame(
         up = np.asarray(metadata["up"], dtype=np.float64)
         return SceneFrame(up=up / np.linalg.norm(up), up_source=UpSource.SCENE_METADATA, **common)
     hint = mean_camera_up(cameras)
-    plane = None
-    if len(pts) >= 3 and depth > 0:
-        plane = fit_horizontal_plane(
-            pts,
-            hint,
-            threshold=config.plane_inlier_ratio * depth,
-            max_tilt_degrees=config.max_floor_tilt_degrees,
-            iterations=config.ransac_iterations,
-            rng=np.random.default_rng(seed),
-        )
-    if plane is not None and plane.inliers.mean() >= config.min_floor_fraction:
-        return SceneFrame(up=plane.normal, up_source=UpSource.FLOOR_PLANE, plane_fraction=float(plane.inliers.mean()), **common)
-    return SceneFrame(up=hint, up_source=UpSource.CAMERA_UP, **common)
+    if len(pts) < 3 or depth <= 0:
+        return SceneFrame(up=hint, up_source=UpSource.CAMERA_UP, **common)
+    planes = dominant_planes(
+        pts,
+        threshold=config.plane_inlier_ratio * depth,
+        iterations=config.ransac_iterations,
+        max_planes=config.max_planes,
+        min_inliers=max(3, int(np.ceil(config.min_plane_fraction * len(pts)))),
+        rng=np.random.default_rng(seed),
+    )
+    found = up_from_planes(planes, hint, max_tilt_degrees=config.max_tilt_degrees, hint_weight=config.camera_up_weight)
+    if found is None:
+        return SceneFrame(up=hint, up_source=UpSource.CAMERA_UP, **common)
+    on_planes = float(np.mean(np.any([p.inliers for p in planes], axis=0)))
+    return SceneFrame(up=found[0], up_source=UpSource.PLANES, plane_fraction=on_planes, planes=found[1], **common)

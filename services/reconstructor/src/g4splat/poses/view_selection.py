@@ -77,7 +77,9 @@ def points_seen_by(
         points: N points; observations / keypoints: image name -> [M] point ids / [M, 2] pixels.
         views: the image names whose observations count.
     """
-    seen = np.concatenate([np.asarray(observations[v], dtype=np.int64) for v in views if v in observations] or [np.zeros(0, np.int64)])
+    seen = np.concatenate(
+        [np.asarray(observations[v], dtype=np.int64) for v in views if v in observations] or [np.zeros(0, np.int64)]
+    )
     ids, counts = np.unique(seen, return_counts=True)
     supported = set(ids[counts >= min_views].tolist())
     keep = np.array([int(i) in supported for i in points.ids], dtype=bool)

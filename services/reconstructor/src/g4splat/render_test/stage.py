@@ -2,8 +2,9 @@
 
 Writes `renders/test/<stem>.png` (8-bit RGB at the test camera's full resolution) and
 `depth/test/<stem>.npy` (float32 [H, W] camera z-depth in scene units, 0 where nothing is hit).
-The depth is the median depth (where transmittance first drops to 0.5), the surface the mesh is
-fused from; the expected depth blends foreground and background at edges.
+The depth is the one the mesh is fused from (`config.mesh.depth`, masked by `mesh.min_alpha`):
+by default the median depth, where transmittance first drops to 0.5, which stays on one surface
+where the expected depth blends foreground and background at edges.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 from g4splat_shared.atomic import atomic_write_with
 from PIL import Image
 
+from g4splat.mesh.extract import depth_view
 from g4splat.mesh.surfel_render import render_surfels
 from g4splat.pipeline.context import JobContext
 from g4splat.poses.views import PosedViews
@@ -51,7 +53,7 @@ class RenderTestStage:
                 device=ctx.config.device,
             )
             rgb = (np.clip(render.rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
-            depth = render.depth_median.astype(np.float32)
+            depth = depth_view(render, view.camera, ctx.config.mesh).depth
             png = ctx.out_dir / RENDERS_DIR / f"{view.stem}.png"
             atomic_write_with(png, lambda tmp: Image.fromarray(rgb).save(tmp))
             atomic_write_with(ctx.out_dir / DEPTH_DIR / f"{view.stem}.npy", lambda tmp: np.save(tmp, depth))
