@@ -60,7 +60,9 @@ def test_the_sfm_scene_is_pinhole_and_consistent(sfm_like, tmp_path):
     root, result, xyz = sfm_like
     names = [c.name for c in result.model.cameras]
     split = Split(train=names[:2], test=[])
-    summary = write_sfm_scene(load_scene(root), result, split, tmp_path, jpeg_quality=95, report=lambda f, m: None)
+    summary = write_sfm_scene(
+        load_scene(root), result, split, tmp_path, jpeg_quality=95, min_training_views=2, report=lambda f, m: None
+    )
     posed = load_scene(tmp_path / POSED_SCENE_DIR)
     assert posed.image_names == sorted(names) and posed.split == split
     assert posed.metadata == {"kind": "box"}, "SfM's frame is not the input's metric frame"
@@ -76,6 +78,12 @@ def test_the_sfm_scene_is_pinhole_and_consistent(sfm_like, tmp_path):
         uv, _ = cam.project(xyz[[int(i) - 1 for i in ids]])
         np.testing.assert_allclose(model.keypoints[cam.name], uv, atol=1e-3)
         assert all(int(i) in by_id for i in ids)
+
+    loose = write_sfm_scene(
+        load_scene(root), result, split, tmp_path / "loose", jpeg_quality=95, min_training_views=1, report=lambda f, m: None
+    )
+    seen_by_any = set(result.model.observations[names[0]]) | set(result.model.observations[names[1]])
+    assert loose["points_seen_by_train_views"] == len(seen_by_any) > len(seen_by_train)
 
 
 def _context(scene_dir, out_dir, **poses):

@@ -181,7 +181,11 @@ def test_normal_prior_loss_is_one_minus_cos_for_a_known_rotation():
     bad = n.clone()
     bad[:5] = float("nan")
     valid[:5] = False
-    assert normal_prior_loss(n, bad, valid).abs() < 1e-6
+    rendered = n.clone().requires_grad_(True)
+    loss = normal_prior_loss(rendered, bad, valid)
+    loss.backward()
+    assert loss.abs() < 1e-6
+    assert torch.isfinite(rendered.grad).all() and (rendered.grad[:5] == 0).all()
 
 
 def test_face_camera_flips_normals_pointing_away():

@@ -7,12 +7,13 @@ same two steps so that everything in the ingested scene describes the ingested i
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, replace
 
 import numpy as np
-from g4splat_shared.camera import Camera
-from g4splat_shared.scene_io import undistort_image, undistort_points
-from g4splat_shared.scene_io.undistort import undistortion_maps
+from g4splat_shared.camera import Camera, Distortion
+from g4splat_shared.scene_io import undistort_points
+from g4splat_shared.scene_io.undistort import UndistortionMaps, undistortion_maps
 
 from g4splat.ingest.images import remap_nearest, resize_depth, resize_rgb, working_size
 
@@ -39,6 +40,29 @@ def _has_distortion(camera: Camera) -> bool:
     return camera.distortion is not None and not camera.distortion.is_zero()
 
 
+@functools.lru_cache(maxsize=8)
+def _maps_for(width: int, height: int, K: bytes, distortion: Distortion) -> UndistortionMaps:
+    intrinsics = np.frombuffer(K, dtype=np.float64).reshape(3, 3)
+    return undistortion_maps(Camera(intrinsics, width, height, np.eye(4), distortion=distortion))
+
+
+def _undistortion_maps(camera: Camera) -> UndistortionMaps:
+    """`undistortion_maps(camera)`, computed once per intrinsics: a scene's photos usually share
+    one lens, and the maps cost more than the resampling. Their camera carries no pose or name."""
+    return _maps_for(camera.width, camera.height, camera.K.tobytes(), camera.distortion)
+
+
+def _undistort(rgb: np.ndarray, camera: Camera) -> tuple[np.ndarray, Camera]:
+    """What `g4splat_shared.scene_io.undistort_image` returns, with cached maps."""
+    try:
+        import cv2
+    except ImportError as err:
+        raise ImportError("undistortion needs OpenCV: pip install opencv-python-headless") from err
+    maps = _undistortion_maps(camera)
+    out = cv2.remap(rgb, maps.map_x, maps.map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape(rgb.shape), replace(camera, K=maps.camera.K, distortion=None)
+
+
 def working_view(rgb: np.ndarray, camera: Camera | None, max_side: int) -> WorkingView:
     """Resize `rgb` [H, W, 3] so its longer side is at most `max_side`, then undistort it.
 
@@ -58,7 +82,7 @@ def working_view(rgb: np.ndarray, camera: Camera | None, max_side: int) -> Worki
     raw = camera.resized(*size) if resized else camera
     if not _has_distortion(raw):
         return WorkingView(pixels, replace(raw, distortion=None), raw, resized, False)
-    pixels, pinhole = undistort_image(pixels, raw)
+    pixels, pinhole = _undistort(pixels, raw)
     return WorkingView(pixels, pinhole, raw, resized, True)
 
 
@@ -80,5 +104,5 @@ def working_depth(depth: np.ndarray, view: WorkingView) -> np.ndarray:
     out = resize_depth(depth, (view.raw_camera.width, view.raw_camera.height))
     if not view.undistorted:
         return out
-    maps = undistortion_maps(view.raw_camera)
+    maps = _undistortion_maps(view.raw_camera)
     return remap_nearest(out, maps.map_x, maps.map_y)

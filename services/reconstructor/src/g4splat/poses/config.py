@@ -113,8 +113,13 @@ class SfmConfig(FeatureMatchingConfig):
     min_triangulation_angle: float = Field(
         1.5, gt=0, description="Degrees; points seen under smaller angles are dropped (COLMAP mapper: 1.5)."
     )
-    min_registered_images: int = Field(
-        3, ge=2, description="Fewer registered images than this is an error."
+    min_registered_images: int = Field(3, ge=2, description="Fewer registered images than this is an error.")
+    point_min_training_views: int = Field(
+        1,
+        ge=1,
+        description="SfM points handed on must be observed by this many training views: 1 keeps every "
+        "point a training view sees (triangulated with the help of all registered images), 2 only "
+        "those the training views alone could triangulate (few, when --views picks spread views).",
     )
 
 

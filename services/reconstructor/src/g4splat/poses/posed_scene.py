@@ -2,8 +2,8 @@
 
 For input that came with poses it is a link to the ingested scene; for unposed input the
 poses stage writes it from the SfM model (`write_sfm_scene`): the registered images,
-undistorted to pinhole cameras, a COLMAP text model with the points the training views
-support, and split.json with the chosen training views.
+undistorted to pinhole cameras, a COLMAP text model with the points the training views see,
+and split.json with the chosen training views.
 """
 
 from __future__ import annotations
@@ -64,11 +64,11 @@ def pose_unposed_scene(ctx: JobContext, scene: Scene) -> dict[str, Any]:
             code="sfm_failed",
         )
     if result.unregistered:
+        models = f"; of COLMAP's {result.models} models the one with most images is kept" if result.models > 1 else ""
         ctx.note(
-            f"SfM left {len(result.unregistered)} of {len(names)} images unregistered (e.g. {result.unregistered[0]})"
+            f"SfM left {len(result.unregistered)} of {len(names)} images unregistered "
+            f"(e.g. {result.unregistered[0]}){models}"
         )
-    if result.models > 1:
-        ctx.note(f"SfM split the images into {result.models} models; only the one with most images is kept")
     cameras = {c.name: c for c in result.model.cameras}
     split = training_split(names, cameras, config.views, scene.split)
     ctx.report(0.7, "writing the posed scene")
@@ -78,6 +78,7 @@ def pose_unposed_scene(ctx: JobContext, scene: Scene) -> dict[str, Any]:
         split,
         ctx.out_dir,
         jpeg_quality=ctx.config.ingest.jpeg_quality,
+        min_training_views=config.sfm.point_min_training_views,
         report=lambda f, m: ctx.report(0.7 + 0.3 * f, m),
     )
     return {**result.summary(), **written, "train_views": len(split.train), "test_views": len(split.test)}
@@ -101,6 +102,7 @@ def write_sfm_scene(
     out_dir: Path,
     *,
     jpeg_quality: int,
+    min_training_views: int,
     report: Callable[[float, str], None],
 ) -> dict[str, Any]:
     """Write the posed scene of an SfM result; returns counts for the stage summary.
@@ -111,6 +113,7 @@ def write_sfm_scene(
         split: training and test views among the registered images.
         out_dir: the job folder.
         jpeg_quality: for undistorted JPEG images.
+        min_training_views: a point is kept when this many training views observe it.
     """
     final = Path(out_dir) / POSED_SCENE_DIR
     build = fresh_dir(final.with_name(f".{final.name}.partial"))
@@ -125,7 +128,7 @@ def write_sfm_scene(
         write_photo(build / "images" / name, view.rgb, jpeg_quality=jpeg_quality)
         cameras.append(view.camera)
         keypoints[name] = working_keypoints(model.keypoints[name], raw, view)
-    supported = points_seen_by(model.points, model.observations, keypoints, split.train)
+    supported = points_seen_by(model.points, model.observations, keypoints, split.train, min_views=min_training_views)
     write_colmap_text(
         build / SPARSE_MODEL_DIR, cameras, supported.points, *_finite(supported.observations, supported.keypoints)
     )

@@ -82,11 +82,19 @@ def rasterize_surfels(
         raise ValueError(f"backend '{backend.value}' runs on CPU tensors; got {device} (use backend='gsplat')")
 
     screen_offset = torch.zeros_like(means[:, :2]).requires_grad_() if torch.is_grad_enabled() else None
-    projected = project_surfels(
-        means, quats, scales, opacities, world_to_camera, K, width, height,
-        near=near, far=far, alpha_min=config.alpha_min, lowpass_radius_px=config.lowpass_radius_px,
-        screen_offset=screen_offset,
-    )  # fmt: skip
+    if backend is RasterBackend.CPU:
+        from g4splat.render.cpu_backend import project_surfels_cpu
+
+        projected = project_surfels_cpu(
+            means, quats, scales, opacities, world_to_camera, K, width, height,
+            near=near, far=far, config=config, screen_offset=screen_offset,
+        )  # fmt: skip
+    else:
+        projected = project_surfels(
+            means, quats, scales, opacities, world_to_camera, K, width, height,
+            near=near, far=far, alpha_min=config.alpha_min, lowpass_radius_px=config.lowpass_radius_px,
+            screen_offset=screen_offset,
+        )  # fmt: skip
     parts = [rgb, projected.normals] + ([features.to(dtype)] if features is not None else [])
     channels = torch.cat(parts, dim=-1).to(dtype)
     composited = _composite(backend)(

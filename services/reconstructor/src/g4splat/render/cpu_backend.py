@@ -21,10 +21,11 @@ import torch
 from torch import Tensor
 
 from g4splat.render.compositing import Composited
-from g4splat.render.projection import lowpass_inv_sq
+from g4splat.render.projection import ProjectedSurfels, lowpass_inv_sq
 from g4splat.render.raster_config import RasterConfig
 
-_SOURCE = Path(__file__).resolve().parent / "csrc" / "rasterize_cpu.cpp"
+_CSRC = Path(__file__).resolve().parent / "csrc"
+_SOURCES = [_CSRC / "rasterize_cpu.cpp", _CSRC / "project_cpu.cpp"]
 _NAME = "g4splat_raster_cpu"
 _STALE_LOCK_SECONDS = 15 * 60
 
@@ -76,7 +77,7 @@ def _isa_flags() -> list[str]:
 def _compile_flags() -> list[str]:
     # -fno-trapping-math lets GCC if-convert the per-pixel comparisons and vectorise the row
     # loop; nothing here reads floating-point exception flags.
-    return ["-O3", "-fopenmp", "-fno-math-errno", "-fno-trapping-math", "-std=c++17", *_isa_flags()]
+    return ["-O3", "-fopenmp", "-fno-math-errno", "-fno-trapping-math", *_isa_flags()]
 
 
 def _extension_name() -> str:
@@ -103,7 +104,8 @@ def load_extension(verbose: bool = False) -> ModuleType:
             _remove_stale_lock(build_dir)
             _extension = load(
                 name=_extension_name(),
-                sources=[str(_SOURCE)],
+                sources=[str(path) for path in _SOURCES],
+                extra_include_paths=[str(_CSRC)],
                 extra_cflags=_compile_flags(),
                 extra_ldflags=["-fopenmp"],
                 build_directory=str(build_dir),
@@ -181,6 +183,81 @@ class _CompositeCpu(torch.autograd.Function):
             width, height, config.tile_size, *_constants(config, ctx.near), config.num_threads, ctx.poison,
         )  # fmt: skip
         return d_means2d, d_transforms, d_opacities, d_channels, None, None, None, None, None, None, None
+
+
+class _ProjectCpu(torch.autograd.Function):
+    @staticmethod
+    def forward(  # type: ignore[override]
+        ctx,
+        means: Tensor,
+        quats: Tensor,
+        scales: Tensor,
+        screen_offset: Tensor,
+        opacities: Tensor,
+        world_to_camera: Tensor,
+        K: Tensor,
+        width: int,
+        height: int,
+        near: float,
+        far: float,
+        config: RasterConfig,
+    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
+        ext = load_extension()
+        outputs = ext.project_forward(
+            means, quats, scales, opacities, world_to_camera, K, screen_offset,
+            width, height, near, far, config.alpha_min, config.lowpass_radius_px, config.num_threads,
+        )  # fmt: skip
+        ctx.save_for_backward(means, quats, scales, world_to_camera, K, screen_offset)
+        ctx.num_threads = config.num_threads
+        ctx.mark_non_differentiable(outputs[4], outputs[5])
+        return tuple(outputs)
+
+    @staticmethod
+    def backward(ctx, g_transforms, g_means2d, g_depths, g_normals, _g_rects, _g_radii):  # type: ignore[override]
+        ext = load_extension()
+        d_means, d_quats, d_scales, d_offset = ext.project_backward(
+            *ctx.saved_tensors, g_transforms, g_means2d, g_depths, g_normals, ctx.num_threads
+        )
+        return d_means, d_quats, d_scales, d_offset, None, None, None, None, None, None, None, None
+
+
+def project_surfels_cpu(
+    means: Tensor,
+    quats: Tensor,
+    scales: Tensor,
+    opacities: Tensor,
+    world_to_camera: Tensor,
+    K: Tensor,
+    width: int,
+    height: int,
+    *,
+    near: float,
+    far: float,
+    config: RasterConfig,
+    screen_offset: Tensor | None = None,
+) -> ProjectedSurfels:
+    """`g4splat.render.projection.project_surfels` as one native kernel with analytic backward.
+
+    Arguments and result as `project_surfels` (float32 or float64 CPU tensors); `config`
+    supplies alpha_min, lowpass_radius_px and num_threads.
+    """
+    dtype = means.dtype
+    offset = screen_offset if screen_offset is not None else torch.zeros_like(means[:, :2])
+    transforms, means2d, depths, normals, rects, radii = _ProjectCpu.apply(
+        means.contiguous(),
+        quats.to(dtype).contiguous(),
+        scales.to(dtype).contiguous(),
+        offset.to(dtype).contiguous(),
+        opacities.detach(),
+        world_to_camera.detach().double(),
+        K.detach().double(),
+        int(width),
+        int(height),
+        float(near),
+        float(far),
+        config,
+    )
+    return ProjectedSurfels(transforms, means2d, depths, normals, rects, radii)
 
 
 def _constants(config: RasterConfig, near: float) -> tuple[float, float, float, float, float, float]:

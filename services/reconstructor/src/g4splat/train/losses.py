@@ -25,9 +25,7 @@ MIN_RENDERED_NORMAL_NORM = 0.1
 
 def masked_mean(values: Tensor, valid: Tensor) -> Tensor:
     """Mean of `values` [...] over `valid` [...] (bool); 0 (with gradient path) if none are valid."""
-    count = valid.sum()
-    total = torch.where(valid, values, torch.zeros_like(values)).sum()
-    return total / count.clamp(min=1)
+    return values.masked_fill(~valid, 0.0).sum() / valid.sum().clamp(min=1)
 
 
 def rgb_loss(
@@ -72,18 +70,18 @@ def depth_normal_consistency_loss(normals_rendered: Tensor, normals_from_depth: 
     """2DGS depth-normal consistency: mean over pixels of 1 - n_render . (n_depth * alpha).
 
     As in the 2DGS code, the rendered normal is the alpha-weighted composite (not
-    normalised), the depth normal is normalised and scaled by the detached alpha, so a fully
+    normalised), the depth normal is a unit normal scaled by the detached alpha, so a fully
     opaque pixel contributes 1 - cos(angle between the two normals).
 
     Args:
         normals_rendered: [H, W, 3] composited surfel normals.
-        normals_from_depth: [H, W, 3] normals of the rendered depth (zero where undefined).
+        normals_from_depth: [H, W, 3] unit normals of the rendered depth (zero where
+            undefined), as `RasterOutput.normals_from_depth`.
         alpha: [H, W, 1] accumulated opacity.
     Returns:
         scalar in [0, 2].
     """
-    n_depth = F.normalize(normals_from_depth, dim=-1) * alpha.detach()
-    return (1.0 - (normals_rendered * n_depth).sum(dim=-1)).mean()
+    return (1.0 - (normals_rendered * normals_from_depth).sum(dim=-1) * alpha.detach()[..., 0]).mean()
 
 
 def supervision_valid(depth: Tensor, mask: Tensor | None = None) -> Tensor:
@@ -138,14 +136,17 @@ def normal_prior_loss(normals_rendered: Tensor, normals_sup: Tensor, valid: Tens
     """MAtCha structure loss, normal term: mean over valid pixels of 1 - n_render . n_sup.
 
     The rendered normal is the alpha-weighted composite (MAtCha code: `rend_normal`), so an
-    opaque pixel contributes 1 - cos(theta); the supervision normal is normalised here.
+    opaque pixel contributes 1 - cos(theta).
 
     Args:
-        normals_rendered: [H, W, 3]; normals_sup: [H, W, 3]; valid: [H, W] bool.
+        normals_rendered: [H, W, 3].
+        normals_sup: [H, W, 3] unit supervision normals (any value, NaN included, where
+            not valid).
+        valid: [H, W] bool.
     Returns:
         scalar.
     """
-    n_sup = F.normalize(torch.nan_to_num(normals_sup), dim=-1)
+    n_sup = normals_sup.masked_fill(~valid[..., None], 0.0)
     return masked_mean(1.0 - (normals_rendered * n_sup).sum(dim=-1), valid)
 
 

@@ -1,7 +1,7 @@
 // Native CPU compositing for 2D Gaussian surfels (2DGS, Huang et al. SIGGRAPH 2024).
 //
-// The per-surfel projection happens in PyTorch (projection.py); this file does the per-pixel
-// part and its analytic backward, following ../semantics.md exactly:
+// The per-surfel projection is in project_cpu.cpp (twin of projection.py); this file does the
+// per-pixel part and its analytic backward, following ../semantics.md exactly:
 //   bin_surfels : depth sort of the visible surfels and their lists per 16x16 tile
 //   forward     : per tile (OpenMP, dynamic), surfels front to back over the pixels of their
 //                 coverage box, early stop per pixel and per tile
@@ -11,6 +11,8 @@
 //                 result does not depend on the thread count).
 
 #include <torch/extension.h>
+
+#include "project_cpu.h"
 
 #include <ATen/Parallel.h>
 #include <omp.h>
@@ -182,41 +184,51 @@ struct RowEval {
 };
 
 template <typename T>
-inline void eval_row(const Surfel<T>& s, int64_t y, int64_t x0, int64_t n, T inv_sq, T near, RowEval<T>& r) {
-    const T* m = s.m;
+inline void eval_row(const Surfel<T>& s, int64_t y, int64_t x0, int64_t n, T inv_sq, T near, RowEval<T>& row) {
+    const T m0 = s.m[0], m1 = s.m[1], m2 = s.m[2], m6 = s.m[6], m7 = s.m[7], m8 = s.m[8];
     const T fy = static_cast<T>(y);
-    const T hv0 = fy * m[6] - m[3];
-    const T hv1 = fy * m[7] - m[4];
-    const T hv2 = fy * m[8] - m[5];
+    const T hv0 = fy * m6 - s.m[3];
+    const T hv1 = fy * m7 - s.m[4];
+    const T hv2 = fy * m8 - s.m[5];
     const T dy = fy - s.my;
     const T rho2_y = dy * dy;
-    for (int64_t j = 0; j < n; ++j) {
-        const T fx = static_cast<T>(x0 + j);
-        const T hu0 = fx * m[6] - m[0];
-        const T hu1 = fx * m[7] - m[1];
-        const T hu2 = fx * m[8] - m[2];
+    const T mx = s.mx, rho_skip = s.rho_skip;
+    const T fx0 = static_cast<T>(x0);
+    T* __restrict G = row.G;
+    T* __restrict Z = row.z;
+    T* __restrict U = row.u;
+    T* __restrict V = row.v;
+    T* __restrict C2 = row.c2;
+    int32_t* __restrict USE = row.use3d;
+    int32_t* __restrict OK = row.ok;
+    const int32_t count = static_cast<int32_t>(n);
+    for (int32_t j = 0; j < count; ++j) {
+        const T fx = fx0 + static_cast<T>(j);
+        const T hu0 = fx * m6 - m0;
+        const T hu1 = fx * m7 - m1;
+        const T hu2 = fx * m8 - m2;
         const T c0 = hu1 * hv2 - hu2 * hv1;
         const T c1 = hu2 * hv0 - hu0 * hv2;
         const T c2 = hu0 * hv1 - hu1 * hv0;
-        const bool valid = c2 != T(0);
+        const int32_t valid = c2 != T(0);
         const T c2_safe = valid ? c2 : T(1);
         const T u = c0 / c2_safe;
         const T v = c1 / c2_safe;
         const T rho3 = u * u + v * v;
-        const T dx = fx - s.mx;
+        const T dx = fx - mx;
         const T rho2 = inv_sq * (dx * dx + rho2_y);
-        const bool use3d = rho3 <= rho2;
+        const int32_t use3d = rho3 <= rho2;
         const T rho = use3d ? rho3 : rho2;
-        const T z = use3d ? (m[6] * u + m[7] * v + m[8]) : m[8];
-        r.G[j] = fast_exp(T(-0.5) * rho);
-        r.z[j] = z;
-        r.u[j] = u;
-        r.v[j] = v;
-        r.c2[j] = c2_safe;
-        r.use3d[j] = use3d;
-        // The second test: the ray meets the surfel plane nearer than the near plane (or behind
+        const T z = use3d ? (m6 * u + m7 * v + m8) : m8;
+        G[j] = fast_exp(T(-0.5) * rho);
+        Z[j] = z;
+        U[j] = u;
+        V[j] = v;
+        C2[j] = c2_safe;
+        USE[j] = use3d;
+        // The last test: the ray meets the surfel plane nearer than the near plane (or behind
         // the camera).
-        r.ok[j] = valid & (rho <= s.rho_skip) & !(use3d & (z < near));
+        OK[j] = valid & (rho <= rho_skip) & !(use3d & (z < near));
     }
 }
 
@@ -847,5 +859,7 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
     m.def("bin_surfels", &bin_surfels, "depth order of visible surfels and per-tile lists");
     m.def("forward", &forward, "composite surfels front to back");
     m.def("backward", &backward, "analytic backward of forward");
+    m.def("project_forward", &project_forward, "per-surfel projection and coverage boxes");
+    m.def("project_backward", &project_backward, "analytic backward of project_forward");
     m.def("max_threads", []() { return omp_get_max_threads(); }, "OpenMP threads available");
 }
