@@ -80,7 +80,13 @@ def test_the_sfm_scene_is_pinhole_and_consistent(sfm_like, tmp_path):
         assert all(int(i) in by_id for i in ids)
 
     loose = write_sfm_scene(
-        load_scene(root), result, split, tmp_path / "loose", jpeg_quality=95, min_training_views=1, report=lambda f, m: None
+        load_scene(root),
+        result,
+        split,
+        tmp_path / "loose",
+        jpeg_quality=95,
+        min_training_views=1,
+        report=lambda f, m: None,
     )
     seen_by_any = set(result.model.observations[names[0]]) | set(result.model.observations[names[1]])
     assert loose["points_seen_by_train_views"] == len(seen_by_any) > len(seen_by_train)

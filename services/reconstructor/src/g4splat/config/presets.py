@@ -17,7 +17,9 @@ _TRAIN_CPU: dict[str, Any] = {
     "sh_increase_interval": 300,
     "densify_from": 150,
     "densify_until": 1000,
-    "opacity_reset_interval": 860,
+    # 3000 / 7000 x 2000 = 857, rounded to a densification step as the paper's 3000 is, so
+    # the reset surfels get a full interval to recover before the next pruning.
+    "opacity_reset_interval": 800,
     "distortion_from": 430,
     "normal_consistency_from": 1000,
     "structure_decay_interval": 290,
@@ -30,14 +32,14 @@ _TRAIN_TEST: dict[str, Any] = {
     "max_surfels": 20_000,
     "history_interval": 5,
     "sh_increase_interval": 10,
-    "densify_from": 10,
-    "densify_until": 20,
-    "densification_interval": 10,
-    "opacity_reset_interval": 15,
+    "densify_from": 5,
+    "densify_until": 15,
+    "densification_interval": 5,
+    "opacity_reset_interval": 10,
     "distortion_from": 5,
-    "normal_consistency_from": 10,
-    "structure_decay_interval": 10,
-    "depth_order_schedule": ((5, 1.0), (15, 0.1)),
+    "normal_consistency_from": 15,
+    "structure_decay_interval": 5,
+    "depth_order_schedule": ((5, 1.0), (10, 0.1), (15, 0.01), (20, 0.001)),
 }
 
 # Mesh extraction: cpu fuses at about 1.5 cm voxels in a room (depth range / 512); test fuses the
@@ -68,7 +70,8 @@ _CHARTS_CPU: dict[str, Any] = {"resolution": 128, "iterations": 300}
 _CHARTS_TEST: dict[str, Any] = {"resolution": 32, "iterations": 10, "history_interval": 5}
 
 PRESETS: dict[Preset, dict[str, Any]] = {
-    Preset.PAPER: {},
+    # The paper preset is the GPU budget: gsplat rasterizes there (cpu/test keep the native CPU one).
+    Preset.PAPER: {"raster": {"backend": "gsplat"}},
     Preset.CPU: {"depth_init": _DEPTH_INIT_CPU, "charts": _CHARTS_CPU, "train": _TRAIN_CPU, "mesh": _MESH_CPU, "ingest": _INGEST_CPU},
     Preset.TEST: {"depth_init": _DEPTH_INIT_TEST, "charts": _CHARTS_TEST, "eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST, "mesh": _MESH_TEST, "poses": _POSES_TEST, "ingest": _INGEST_TEST, "planes": _PLANES_TEST},
 }

@@ -112,7 +112,8 @@ def load_extension(verbose: bool = False) -> ModuleType:
                 verbose=verbose,
             )
         except Exception as exc:  # the compiler's message is the useful part
-            first_line = next((line for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
+            lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+            first_line = next((line for line in lines if "error" in line.lower()), lines[0] if lines else "")
             _build_error = (
                 f"the native CPU rasterizer could not be built ({type(exc).__name__}: {first_line}); "
                 "it needs a C++17 compiler with OpenMP and ninja (pip install ninja); "

@@ -169,7 +169,10 @@ class TrainConfig(BaseModel):
         "2dgs_unbounded (100, 0.05) (the 2DGS paper).",
     )
     lambda_dist: float | None = Field(
-        None, ge=0.0, description="Depth-distortion weight; None takes it from regularizer_weights."
+        None,
+        ge=0.0,
+        description="Depth-distortion weight; None takes it from regularizer_weights. It multiplies "
+        "the mean squared-depth distortion divided by extent^2 (scale-free; 2DGS uses NDC depth).",
     )
     lambda_normal: float | None = Field(
         None,

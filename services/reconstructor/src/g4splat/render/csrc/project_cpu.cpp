@@ -241,7 +241,9 @@ std::vector<torch::Tensor> project_forward(
         T* out_n = normals.data_ptr<T>();
         int32_t* out_rect = rects.data_ptr<int32_t>();
         int32_t* out_radius = radii.data_ptr<int32_t>();
-#pragma omp parallel for schedule(static) num_threads(threads_for(num_threads))
+        const int threads = threads_for(num_threads);
+        // A pragma cannot stand inside the dispatch macro's argument; _Pragma can.
+        _Pragma("omp parallel for schedule(static) num_threads(threads)")
         for (int64_t i = 0; i < n; ++i) {
             SurfelFrame<T> f;
             surfel_frame(cam, P + i * 3, Q + i * 4, f);
@@ -310,7 +312,8 @@ std::vector<torch::Tensor> project_backward(
         T* dS = d_scales.data_ptr<T>();
         T* dD = d_offset.data_ptr<T>();
         const T* Km = cam.K;
-#pragma omp parallel for schedule(static) num_threads(threads_for(num_threads))
+        const int threads = threads_for(num_threads);
+        _Pragma("omp parallel for schedule(static) num_threads(threads)")
         for (int64_t i = 0; i < n; ++i) {
             SurfelFrame<T> f;
             surfel_frame(cam, P + i * 3, Q + i * 4, f);
