@@ -2,6 +2,9 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 G4 := $(VENV)/bin/g4splat
 DEMO_OUT ?= out/demo
+# The native rasterizer builds inside this checkout's venv, so a build killed elsewhere (torch
+# leaves its lock file behind) can never stall this one.
+export G4SPLAT_EXTENSIONS_DIR ?= $(CURDIR)/$(VENV)/torch_extensions
 
 .PHONY: setup demo test serve serve-stop bench
 

@@ -20,9 +20,13 @@ if [ ! -f "$OUT/scene/scene.json" ]; then
 fi
 
 start=$(date +%s)
-# Without --method, g4splat run takes the most complete method available.
+# Without --method, g4splat run takes the most complete method available. Its last stage is
+# `g4splat eval` (same code, same cpu budget): it writes OUT/metrics.json and run prints the
+# table; evaluating again would repeat minutes of mesh sampling for the same numbers.
 "$G4" run --input "$OUT/scene" --out "$OUT" --preset cpu --seed 1 ${METHOD:+--method "$METHOD"}
-"$G4" eval --pred "$OUT" --scene "$OUT/scene" --preset cpu
+if [ ! -f "$OUT/metrics.json" ]; then
+  "$G4" eval --pred "$OUT" --scene "$OUT/scene" --preset cpu
+fi
 echo "demo: reconstruction and evaluation took $(( $(date +%s) - start )) s"
 echo "demo: outputs"
 for path in mesh.ply mesh.glb mesh.obj splats.ply splats_3dgs.ply cameras renders/mesh_preview.png \

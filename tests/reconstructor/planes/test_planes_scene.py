@@ -111,7 +111,9 @@ def test_exports(fitted_box, tmp_path):
         centroid = np.array(entry["centroid"])
         assert abs(np.dot(entry["normal"], centroid) - entry["offset"]) < 1e-3
     depths = {v.name: view_plane_depth(v, masks[v.name], planes, config) for v in views}
-    points, colours = export.plane_points(views, masks, depths, planes)
+    cloud = export.plane_points(views, masks, depths, planes)
+    points, colours = cloud.points, cloud.colours
+    assert np.allclose(np.linalg.norm(cloud.normals, axis=1), 1.0)
     export.write_points_ply(tmp_path / "planes_points.ply", points, colours)
     columns = read_vertex_ply(tmp_path / "planes_points.ply")
     assert list(columns) == ["x", "y", "z", "red", "green", "blue"] and len(columns["x"]) == len(points) > 1000
@@ -121,9 +123,9 @@ def test_exports(fitted_box, tmp_path):
 
     picture = np.asarray(Image.open(tmp_path / f"{views[0].name[:-4]}.overlay.png"))
     assert picture.shape == (H, W, 3) and not np.array_equal(picture, views[0].image)
-    export.write_points_preview(tmp_path / "preview.png", points, colours, [v.camera for v in views])
+    export.write_points_preview(tmp_path / "preview.png", cloud, [v.camera for v in views])
     preview = np.asarray(Image.open(tmp_path / "preview.png"))
-    assert (preview != 255).any(axis=-1).mean() > 0.2, "the points cover the picture"
+    assert (preview != 255).any(axis=-1).mean() > 0.1, "the points cover the picture"
 
 
 def test_support_area_of_a_square():

@@ -6,7 +6,7 @@ import torch
 from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 
 from g4splat.config import resolve_config
-from g4splat.render import RasterBackend, RasterConfig, has_cpu_backend, rasterize_surfels
+from g4splat.render import RasterBackend, RasterConfig, rasterize_surfels
 from g4splat.train.config import TrainConfig
 from g4splat.train.init_from_points import surfels_from_points
 from g4splat.train.surfel_model import SurfelModel
@@ -79,20 +79,24 @@ def test_fit_reduces_the_rgb_loss_clearly(scene):
     assert np.isclose(result.extent, 1.1 * 0.3)
 
 
-def test_training_is_reproducible_for_a_seed(scene):
-    # The torch backend's backward is reproducible only to ~1e-6 (advanced-indexing
-    # accumulation); the native backend, the default, is bit-exact.
-    if not has_cpu_backend():
-        pytest.skip("the native cpu rasterizer is not built here")
-    cpu = RasterConfig(backend=RasterBackend.CPU)
+@pytest.fixture
+def deterministic_torch():
+    """The torch backend's backward accumulates through advanced indexing, reproducible only
+    in torch's deterministic mode (the native cpu backend is deterministic on its own)."""
+    before = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
+    torch.use_deterministic_algorithms(True)
+    yield
+    torch.use_deterministic_algorithms(before[0], warn_only=before[1])
+
+
+def test_training_is_reproducible_for_a_seed(scene, deterministic_torch):
     views, points, cams = scene
     cfg = TrainConfig(iterations=24, history_interval=6, densify_from=5, densify_until=20,
                       densification_interval=5, densify_grad_threshold=1e-6, opacity_reset_interval=15,
                       sh_increase_interval=8)  # fmt: skip
-    a = train_surfels(initial_model(views, points, cams), views, cfg, seed=3, raster=cpu)
-    b = train_surfels(initial_model(views, points, cams), views, cfg, seed=3, raster=cpu)
-    c = train_surfels(initial_model(views, points, cams), views, cfg, seed=4, raster=cpu)
-    assert a.backend is RasterBackend.CPU and not a.notes
+    a = train_surfels(initial_model(views, points, cams), views, cfg, seed=3, raster=TORCH)
+    b = train_surfels(initial_model(views, points, cams), views, cfg, seed=3, raster=TORCH)
+    c = train_surfels(initial_model(views, points, cams), views, cfg, seed=4, raster=TORCH)
     assert a.densifications and a.densifications[0].cloned + a.densifications[0].split > 0
     assert a.model.num_surfels > 42 and a.model.num_surfels == b.model.num_surfels
     for name in SurfelModel.PARAMETER_NAMES:

@@ -130,6 +130,10 @@ def run(args: argparse.Namespace) -> int:
     )
     out: Path = args.out
     seconds = sum(s.seconds or 0.0 for s in manifest.stages)
+    if (out / "metrics.json").exists():
+        from g4splat.eval.table import format_table
+
+        print(format_table(json.loads((out / "metrics.json").read_text())))
     print(f"g4splat run: {method.value} ({preset.value}) finished in {seconds:.1f} s")
     for name in OUTPUTS:
         if (out / name).exists():

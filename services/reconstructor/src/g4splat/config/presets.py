@@ -42,10 +42,10 @@ _TRAIN_TEST: dict[str, Any] = {
     "depth_order_schedule": ((5, 1.0), (10, 0.1), (15, 0.01), (20, 0.001)),
 }
 
-# Mesh extraction: cpu fuses at about 1.5 cm voxels in a room (depth range / 512); test fuses the
-# expected depth at any opacity, since tens of iterations never make surfels opaque enough for
-# a median depth.
-_MESH_CPU: dict[str, Any] = {"resolution": 512}
+# Mesh extraction: cpu fuses at about 1.4 cm voxels in a room (5 m depth range / 384; 512 gave
+# 1.3 M triangles, a 120 MB OBJ, for the same 5 cm F-score); test fuses the expected depth at
+# any opacity, since tens of iterations never make surfels opaque enough for a median depth.
+_MESH_CPU: dict[str, Any] = {"resolution": 384}
 _MESH_TEST: dict[str, Any] = {"resolution": 128, "depth": "expected", "min_alpha": 0.01, "preview_width": 160}
 _POSES_TEST: dict[str, Any] = {"min_points": 20, "triangulation": {"max_num_features": 2048}}
 

@@ -4,7 +4,7 @@
                                             inliers, members [(view, local id)], views
     OUT/work/planes/planes_points.ply       plane pixels lifted with the plane-aware depth,
                                             coloured by global plane
-    OUT/work/planes/planes_points.png       those points seen from behind the central camera
+    OUT/work/planes/planes_points.png       those points from above (a dollhouse view)
     OUT/work/planes/<stem>.overlay.png      the image with its planes coloured by global plane
 """
 
@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import colorsys
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from g4splat_shared.atomic import atomic_write_json, atomic_write_with
-from g4splat_shared.camera import Camera
+from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 from PIL import Image
 
 from g4splat.export.ply import write_vertex_ply
@@ -95,32 +95,53 @@ def write_overlays(folder: Path, views: Sequence[PlaneView], masks: Mapping[str,
     return paths
 
 
+@dataclass(frozen=True)
+class PlanePoints:
+    """Points on the fitted planes.
+
+    Attributes:
+        points: [N, 3] world points; colours: [N, 3] uint8 (by global plane);
+        normals: [N, 3] their plane's unit normal, facing the view the point came from.
+    """
+
+    points: np.ndarray
+    colours: np.ndarray
+    normals: np.ndarray
+
+
 def plane_points(
     views: Sequence[PlaneView],
     masks: Mapping[str, PlaneMasks],
     depths: Mapping[str, PlaneAwareDepth],
     planes: ScenePlanes,
     per_view: int = 50_000,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(points [N, 3], colours [N, 3] uint8): every view's plane pixels lifted with its
-    plane-aware depth, at most `per_view` per view, coloured by global plane."""
-    xyz, rgb = [], []
+) -> PlanePoints:
+    """Every view's plane pixels lifted with its plane-aware depth, at most `per_view` per view."""
+    xyz, rgb, nrm = [], [], []
     for view in views:
         depth = depths[view.name]
         ids = planes.global_ids(view.name)
+        geometry = planes.view_planes(view.name)
         labels = masks[view.name].labels
         on_plane = depth.source == DepthSource.PLANE
         stride = max(1, int(np.ceil(np.sqrt(on_plane.sum() / per_view)))) if on_plane.any() else 1
         keep = np.zeros_like(on_plane)
         keep[::stride, ::stride] = True
         keep &= on_plane
-        lifted = view.camera.unproject_depth(np.where(keep, depth.depth, 0.0).astype(np.float64))
-        xyz.append(lifted[keep])
-        lut = np.array([plane_colour(ids.get(i, 0)) for i in range(max(masks[view.name].count, 1))])
-        rgb.append(lut[labels[keep]])
+        lifted = view.camera.unproject_depth(np.where(keep, depth.depth, 0.0).astype(np.float64))[keep]
+        local = labels[keep].astype(np.int64)
+        count = max(masks[view.name].count, 1)
+        colour_lut = np.array([plane_colour(ids.get(i, 0)) for i in range(count)])
+        normal_lut = np.array([geometry[i].normal if i in geometry else np.zeros(3) for i in range(count)])
+        normals = normal_lut[local]
+        towards = np.einsum("ij,ij->i", normals, view.camera.center - lifted) < 0
+        normals[towards] *= -1.0
+        xyz.append(lifted)
+        rgb.append(colour_lut[local])
+        nrm.append(normals)
     if not xyz:
-        return np.zeros((0, 3)), np.zeros((0, 3), np.uint8)
-    return np.concatenate(xyz), np.concatenate(rgb).astype(np.uint8)
+        return PlanePoints(np.zeros((0, 3)), np.zeros((0, 3), np.uint8), np.zeros((0, 3)))
+    return PlanePoints(np.concatenate(xyz), np.concatenate(rgb).astype(np.uint8), np.concatenate(nrm))
 
 
 def write_points_ply(path: Path, points: np.ndarray, colours: np.ndarray) -> Path:
@@ -131,27 +152,39 @@ def write_points_ply(path: Path, points: np.ndarray, colours: np.ndarray) -> Pat
     )
 
 
-def points_preview_camera(cameras: Sequence[Camera], points: np.ndarray, width: int = 480) -> Camera:
-    """The camera nearest the cameras' centroid, widened and pulled back by half the median
-    point depth, so the picture shows more than any input view."""
-    from g4splat.mesh.preview import preview_camera
+def dollhouse_camera(cameras: Sequence[Camera], points: np.ndarray, width: int = 480, height: int = 360) -> Camera:
+    """A camera above and behind the scene looking down at its centre: up is the cameras' mean
+    up (-y of OpenCV cameras), "behind" is against their mean horizontal viewing direction."""
+    up = -np.mean([c.R[1] for c in cameras], axis=0)
+    up /= np.linalg.norm(up)
+    forward = np.mean([c.R[2] for c in cameras], axis=0)
+    forward -= (forward @ up) * up
+    if np.linalg.norm(forward) < 1e-6:
+        forward = np.cross(up, [1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.cross(up, [0.0, 1.0, 0.0])
+    forward /= np.linalg.norm(forward)
+    centre = np.median(points, axis=0) if len(points) else np.mean([c.center for c in cameras], axis=0)
+    spread = float(np.percentile(np.linalg.norm(points - centre, axis=1), 90)) if len(points) else 1.0
+    eye = centre + 1.6 * spread * up - 1.6 * spread * forward
+    K = intrinsics_from_fov(width, height, 60.0)
+    return Camera(K, width, height, look_at(eye, centre, up), name="planes_preview")
 
-    cam = preview_camera(cameras, width, zoom_out=1.3)
-    _, z = cam.project(points) if len(points) else (None, np.ones(1))
-    back = 0.5 * float(np.median(z[z > 0])) if np.any(z > 0) else 0.0
-    w2c = cam.world_to_camera.copy()
-    w2c[2, 3] += back
-    return replace(cam, world_to_camera=w2c, name="planes_preview")
 
+def render_points(
+    points: np.ndarray, colours: np.ndarray, camera: Camera, normals: np.ndarray | None = None, radius: int = 1
+) -> np.ndarray:
+    """[H, W, 3] uint8: points splatted as (2 radius + 1)^2 squares, nearest wins, on white.
 
-def render_points(points: np.ndarray, colours: np.ndarray, camera: Camera, radius: int = 1) -> np.ndarray:
-    """[H, W, 3] uint8: points splatted as (2 radius + 1)^2 squares, nearest wins, on white."""
+    With `normals` [N, 3], points whose normal faces away from the camera are culled (a
+    dollhouse view: the near walls' backs do not hide the room).
+    """
     h, w = camera.height, camera.width
     image = np.full((h, w, 3), 255, dtype=np.uint8)
     if len(points) == 0:
         return image
     uv, z = camera.project(points)
     ok = np.isfinite(uv).all(1) & (z > 0)
+    if normals is not None:
+        ok &= np.einsum("ij,ij->i", normals, camera.center - points) > 0
     u = np.round(uv[ok, 0]).astype(np.int64)
     v = np.round(uv[ok, 1]).astype(np.int64)
     z, c = z[ok], colours[ok]
@@ -172,6 +205,6 @@ def render_points(points: np.ndarray, colours: np.ndarray, camera: Camera, radiu
     return image
 
 
-def write_points_preview(path: Path, points: np.ndarray, colours: np.ndarray, cameras: Sequence[Camera]) -> Path:
-    camera = points_preview_camera(cameras, points)
-    return _save_png(Path(path), render_points(points, colours, camera))
+def write_points_preview(path: Path, cloud: PlanePoints, cameras: Sequence[Camera]) -> Path:
+    camera = dollhouse_camera(cameras, cloud.points)
+    return _save_png(Path(path), render_points(cloud.points, cloud.colours, camera, cloud.normals))

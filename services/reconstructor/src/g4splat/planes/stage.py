@@ -147,9 +147,9 @@ class PlanesStage:
         planes.membership.save(membership_path(ctx.out_dir))
         ctx.report(0.9, "exports")
         export.write_overlays(folder, views, masks, planes)
-        points, colours = export.plane_points(views, masks, depths, planes)
-        export.write_points_ply(folder / "planes_points.ply", points, colours)
-        export.write_points_preview(folder / "planes_points.png", points, colours, [v.camera for v in views])
+        cloud = export.plane_points(views, masks, depths, planes)
+        export.write_points_ply(folder / "planes_points.ply", cloud.points, cloud.colours)
+        export.write_points_preview(folder / "planes_points.png", cloud, [v.camera for v in views])
         export.write_planes_json(ctx.out_dir, planes)
         save_index(ctx.out_dir, unit_scale, entries)
         fitted = [p for p in planes.planes if p.fitted]

@@ -10,6 +10,7 @@ once: later calls re-raise the first error without compiling again.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import os
 import sys
 import threading
@@ -81,7 +82,16 @@ def _compile_flags() -> list[str]:
 
 
 def _extension_name() -> str:
-    return _NAME + ("_avx2" if _isa_flags() else "")
+    """Module name: the ISA and a digest of the sources and flags.
+
+    Every version of the sources builds in its own folder, so processes holding different
+    versions (a long test run during an edit) never rebuild over each other.
+    """
+    digest = hashlib.sha256()
+    for path in _SOURCES + sorted(_CSRC.glob("*.h")):
+        digest.update(path.read_bytes())
+    digest.update(" ".join(_compile_flags()).encode())
+    return f"{_NAME}{'_avx2' if _isa_flags() else ''}_{digest.hexdigest()[:12]}"
 
 
 def load_extension(verbose: bool = False) -> ModuleType:
