@@ -26,7 +26,7 @@ def scene(tmp_path_factory):
 @pytest.fixture(scope="module")
 def finished_run(scene, tmp_path_factory):
     out = tmp_path_factory.mktemp("out")
-    assert main(["run", "--input", str(scene), "--out", str(out), "--preset", "test", "--quiet"]) == 0
+    assert main(["run", "--input", str(scene), "--out", str(out), "--method", "2dgs", "--preset", "test", "--quiet"]) == 0
     return out
 
 
@@ -86,7 +86,7 @@ def test_rerun_skips_every_stage(scene, finished_run, capsys):
     out = finished_run
     stamps = {p: p.stat().st_mtime_ns for p in [out / "mesh.ply", out / "splats.ply", out / "work" / "train" / "surfels.pt"]}
     capsys.readouterr()
-    assert main(["run", "--input", str(scene), "--out", str(out), "--preset", "test"]) == 0
+    assert main(["run", "--input", str(scene), "--out", str(out), "--method", "2dgs", "--preset", "test"]) == 0
     err = capsys.readouterr().err
     assert err.count("done earlier, skipped") == len(STAGES)
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())

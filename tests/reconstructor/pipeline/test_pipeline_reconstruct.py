@@ -60,7 +60,10 @@ def test_cancel_during_training_then_resume(scene, tmp_path):
 
 
 def test_methods_registry():
-    assert available_methods() == [Method.TWO_DGS] and default_method() is Method.TWO_DGS
+    available = available_methods()
+    assert {Method.TWO_DGS, Method.MATCHA, Method.PM} <= set(available)
+    assert default_method() is available[0], "the default is the most complete method that exists"
+    assert available.index(Method.PM) < available.index(Method.MATCHA) < available.index(Method.TWO_DGS)
     names = [s.name for s in stages_for("2dgs")]
     assert names == ["ingest", "poses", "points", "train", "render_test", "mesh", "export", "eval"]
     with pytest.raises(UserError, match="not available yet"):
