@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -133,3 +134,28 @@ def test_support_area_of_a_square():
     g = np.stack(np.meshgrid(np.linspace(0, 1.999, 400), np.linspace(0, 0.999, 200)), -1).reshape(-1, 2)
     points = np.concatenate([g, np.ones((len(g), 1))], axis=1)
     assert support_area(points, plane, cell=0.02) == pytest.approx(2.0, rel=0.05)
+
+
+def test_interpolated_depth_never_feeds_a_fit():
+    views, truth = box_views()
+    config = PlanesConfig()
+    segmenter = make_segmenter(config)
+    masks = {v.name: detect_planes(v, segmenter, config, seed=0) for v in views}
+    # The right half of every view's depth is wrong (a chart's filled hole), and flagged so.
+    corrupted = []
+    for v in views:
+        wrong = v.depth.copy()
+        wrong[:, W // 2 :] *= 1.3
+        observed = np.ones(wrong.shape, bool)
+        observed[:, W // 2 :] = False
+        corrupted.append(replace(v, depth=wrong, observed=observed))
+    planes = fit_scene_planes(corrupted, masks, config, unit_scale=1.0, seed=0)
+    corrected = 0
+    for view in corrupted:
+        out = view_plane_depth(view, masks[view.name], planes, config)
+        on_plane = (out.source == DepthSource.PLANE) & np.isfinite(truth[view.name])
+        on_plane[:, : W // 2] = False
+        # Plane depth replaces the wrong half with the surface fitted on the observed half.
+        assert np.all(np.abs(out.depth - truth[view.name])[on_plane] < 0.02)
+        corrected += int(on_plane.sum())
+    assert corrected > 0.2 * len(corrupted) * H * W / 2

@@ -1,6 +1,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -57,3 +59,8 @@ def test_resize_view_carries_the_supervision_mask():
     assert small.supervision_mask is not None
     assert not small.supervision_mask[0, 0] and small.supervision_mask[1:].all()
     assert torch.isnan(small.depth[0, 0]) and small.depth[0, 1] == 1.0
+
+
+def test_train_config_imports_without_torch():
+    code = "import sys, g4splat.train.config; assert 'torch' not in sys.modules, 'torch was imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from g4splat_shared.enums import Method, Preset
+from g4splat_shared.enums import InpainterBackend, Method, Preset
 
 from g4splat.bench._output import emit
 from g4splat.bench.recon import DEFAULT_SCENES, ensure_scene, mean_of, parse_scenes, scene_result
@@ -53,8 +53,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--preset", choices=[p.value for p in Preset], default=Preset.CPU.value)
     parser.add_argument("--views", type=int, help="training views (default: the scene's split.json, 5)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the reconstructions (default 0)")
-    parser.add_argument("--inpainter", help="inpainting backend of the methods that inpaint")
-    parser.add_argument("--work", type=Path, default=Path("out/bench_recon"), help="scenes and runs folder")
+    parser.add_argument(
+        "--inpainter", choices=[b.value for b in InpainterBackend], help="backend of the methods that inpaint"
+    )
+    parser.add_argument(
+        "--work",
+        type=Path,
+        default=Path("out/bench_recon"),
+        help="scenes and runs folder (default: bench recon's, so finished runs are shared)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -94,8 +101,6 @@ def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from g4splat_shared.enums import InpainterBackend
-
     from g4splat.pipeline.cli_progress import TqdmProgress
     from g4splat.pipeline.methods import INPAINTING_METHODS, stages_for
     from g4splat.pipeline.reconstruct import run_reconstruction

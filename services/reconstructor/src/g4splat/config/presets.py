@@ -13,7 +13,9 @@ from g4splat.config.pipeline import PipelineConfig
 _TRAIN_CPU: dict[str, Any] = {
     "iterations": 2000,
     "downscale": 2.0,
-    "max_surfels": 300_000,
+    # Per-iteration cost grows about 1.3x from 30k to 100k surfels at 320x240; the cap keeps
+    # a densified model within the budget.
+    "max_surfels": 150_000,
     "sh_increase_interval": 300,
     "densify_from": 150,
     "densify_until": 1000,

@@ -35,6 +35,8 @@ class PlaneView:
         normals: [H, W, 3] camera-frame unit normals; NaN where unknown.
         visible_views: [H, W] int, how many views see each pixel's point, itself included.
         initial_depth: [H, W] initial (monocular / stereo) depth, or None.
+        observed: [H, W] bool, False where `depth` was interpolated rather than measured (a
+            chart's filled holes); such pixels never feed a plane fit. None: all observed.
     """
 
     name: str
@@ -44,6 +46,7 @@ class PlaneView:
     normals: np.ndarray
     visible_views: np.ndarray
     initial_depth: np.ndarray | None = None
+    observed: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         h, w = self.camera.height, self.camera.width
@@ -55,8 +58,9 @@ class PlaneView:
         ):
             if tuple(array.shape) != shape:
                 raise ValueError(f"view {self.name!r}: {label} must be {list(shape)}, got {list(array.shape)}")
-        if self.initial_depth is not None and self.initial_depth.shape != (h, w):
-            raise ValueError(f"view {self.name!r}: initial_depth must be [{h}, {w}]")
+        for label, array in (("initial_depth", self.initial_depth), ("observed", self.observed)):
+            if array is not None and array.shape != (h, w):
+                raise ValueError(f"view {self.name!r}: {label} must be [{h}, {w}]")
 
 
 @dataclass(frozen=True)
@@ -129,7 +133,7 @@ def scene_points(views: Sequence[PlaneView], per_view: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _LiftedView:
-    """A view's pixels usable for fitting (multi-view, valid depth), lifted to world points."""
+    """A view's pixels usable for fitting (observed, multi-view, valid depth), lifted to world points."""
 
     points: np.ndarray
     labels: np.ndarray
@@ -137,6 +141,8 @@ class _LiftedView:
     @classmethod
     def of(cls, view: PlaneView, masks: PlaneMasks, min_views: int) -> _LiftedView:
         ok = np.isfinite(view.depth) & (view.depth > 0) & (view.visible_views >= min_views) & (masks.labels >= 0)
+        if view.observed is not None:
+            ok &= view.observed
         lifted = view.camera.unproject_depth(np.where(ok, view.depth, 0.0).astype(np.float64))
         return cls(points=lifted[ok], labels=masks.labels[ok])
 

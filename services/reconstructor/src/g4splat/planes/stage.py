@@ -45,8 +45,8 @@ def _resized_image(path: Path, width: int, height: int) -> np.ndarray:
 
 
 def _resized_maps(chart: Any, width: int, height: int) -> tuple[np.ndarray, ...]:
-    """A chart's (depth, normals, curvature, visibility) at [height, width]: depth in inverse
-    depth over valid pixels, normals bilinearly and renormalised, the others nearest."""
+    """A chart's (depth, normals, curvature, visibility, measured) at [height, width]: depth in
+    inverse depth over valid pixels, normals bilinearly and renormalised, the others nearest."""
     import torch
     import torch.nn.functional as F
 
@@ -60,7 +60,13 @@ def _resized_maps(chart: Any, width: int, height: int) -> tuple[np.ndarray, ...]
     rows = np.minimum((np.arange(height) + 0.5) * chart.depth.shape[0] / height, chart.depth.shape[0] - 1).astype(int)
     cols = np.minimum((np.arange(width) + 0.5) * chart.depth.shape[1] / width, chart.depth.shape[1] - 1).astype(int)
     nearest = np.ix_(rows, cols)
-    return depth.numpy(), normals.astype(np.float32), chart.curvature[nearest], chart.visibility[nearest]
+    return (
+        depth.numpy(),
+        normals.astype(np.float32),
+        chart.curvature[nearest],
+        chart.visibility[nearest],
+        chart.measured[nearest],
+    )
 
 
 def load_plane_views(out_dir: Path, resolution: int) -> tuple[list[PlaneView], dict[str, np.ndarray]]:
@@ -68,7 +74,7 @@ def load_plane_views(out_dir: Path, resolution: int) -> tuple[list[PlaneView], d
 
     Each view's camera is its input camera with the longer side at most `resolution`; images,
     charts and initial depths are resampled to it. `visible_views` is the chart's visibility
-    count plus the view itself.
+    count plus the view itself; `observed` is where the chart's depth was measured, not filled.
     """
     import torch
 
@@ -84,7 +90,7 @@ def load_plane_views(out_dir: Path, resolution: int) -> tuple[list[PlaneView], d
         source = posed[chart.name]
         width, height = longer_side_size(source.camera.width, source.camera.height, resolution)
         cam = source.camera.resized(width, height)
-        depth, normals, chart_curvature, visibility = _resized_maps(chart, width, height)
+        depth, normals, chart_curvature, visibility, measured = _resized_maps(chart, width, height)
         start = torch.from_numpy(initial.by_name(chart.name).aligned.depth)
         initial_depth, _ = resample_depth(start, torch.ones_like(start), width, height)
         known = np.isfinite(depth) & (depth > 0)
@@ -97,6 +103,7 @@ def load_plane_views(out_dir: Path, resolution: int) -> tuple[list[PlaneView], d
                 normals=normals,
                 visible_views=np.where(known, visibility + 1, 0),
                 initial_depth=initial_depth.numpy(),
+                observed=measured,
             )
         )
         curvature[chart.name] = chart_curvature

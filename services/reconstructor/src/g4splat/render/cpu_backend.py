@@ -1,4 +1,4 @@
-"""Native CPU compositor: `csrc/rasterize_cpu.cpp`, built on first use with ninja.
+"""Native CPU rasterizer: `csrc/*.cpp` (projection and compositing), built on first use.
 
 The build is cached per machine and torch version under `$G4SPLAT_EXTENSIONS_DIR`, else
 `$TORCH_EXTENSIONS_DIR/g4splat`, else `~/.cache/g4splat/torch_extensions`. A failed build fails
@@ -26,7 +26,7 @@ from g4splat.render.projection import ProjectedSurfels, lowpass_inv_sq
 from g4splat.render.raster_config import RasterConfig
 
 _CSRC = Path(__file__).resolve().parent / "csrc"
-_SOURCES = [_CSRC / "rasterize_cpu.cpp", _CSRC / "project_cpu.cpp"]
+_SOURCES = [_CSRC / "bindings.cpp", _CSRC / "composite_cpu.cpp", _CSRC / "project_cpu.cpp"]
 _NAME = "g4splat_raster_cpu"
 _STALE_LOCK_SECONDS = 15 * 60
 
@@ -123,7 +123,8 @@ def load_extension(verbose: bool = False) -> ModuleType:
             )
         except Exception as exc:  # the compiler's message is the useful part
             lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
-            first_line = next((line for line in lines if "error" in line.lower()), lines[0] if lines else "")
+            # The compiler's "file:line: error: ..." says more than torch's wrapper message.
+            first_line = next((line for line in lines if "error:" in line), lines[0] if lines else "")
             _build_error = (
                 f"the native CPU rasterizer could not be built ({type(exc).__name__}: {first_line}); "
                 "it needs a C++17 compiler with OpenMP and ninja (pip install ninja); "

@@ -1,7 +1,8 @@
 """A synthetic surfel scene for benchmarks and tests: a furnished room seen from inside.
 
-Surfels lie flat on the walls, floor, ceiling and two boxes, spaced evenly by area and sized so
-that each covers a few pixels, like a trained 2DGS scene and unlike uniform noise.
+Surfels lie flat on the walls, floor, ceiling and two boxes, on jittered grids with density
+even over the area, sized so that they cover the surfaces and each spans a few pixels: like a
+trained 2DGS scene, unlike uniform noise.
 """
 
 from __future__ import annotations
@@ -90,7 +91,7 @@ def room_surfels(
     height: int = 192,
     seed: int = 0,
     dtype: torch.dtype = torch.float32,
-    pixels_per_surfel: float = 1.0,
+    surfel_size: float = 1.0,
 ) -> SurfelScene:
     """A furnished room covered by `count` surfels, and a camera inside it.
 
@@ -99,15 +100,31 @@ def room_surfels(
         width, height: image size; the camera has a 70-degree horizontal field of view.
         seed: random seed for positions, orientations, sizes, colours and opacities.
         dtype: float dtype of the tensors.
-        pixels_per_surfel: scales the surfel size (1: neighbours overlap about twice).
+        surfel_size: scales the surfels (1: standard deviations of 0.5 to 0.8 times the grid
+            spacing, which covers the surfaces; each surfel spans a few pixels at 20k surfels
+            and 256x192).
     Returns:
         SurfelScene.
     """
     rng = np.random.default_rng(seed)
     rects = _room_rects()
     areas = np.array([r.area for r in rects])
-    which = rng.choice(len(rects), size=count, p=areas / areas.sum())
-    st = rng.random((count, 2))
+    # Jittered grids, one per face, so that the surfaces are covered without holes.
+    per_face = np.floor(count * areas / areas.sum()).astype(int)
+    per_face[np.argsort(-(count * areas / areas.sum() - per_face))[: count - per_face.sum()]] += 1
+    which, st = [], []
+    for index, (rect, n) in enumerate(zip(rects, per_face, strict=True)):
+        if n == 0:
+            continue
+        aspect = np.linalg.norm(rect.edge_u) / np.linalg.norm(rect.edge_v)
+        nu = max(1, int(round(np.sqrt(n * aspect))))
+        nv = int(np.ceil(n / nu))
+        cells = rng.permutation(nu * nv)[:n]
+        jitter = rng.random((n, 2))
+        st.append(np.stack([(cells % nu + jitter[:, 0]) / nu, (cells // nu + jitter[:, 1]) / nv], axis=1))
+        which.append(np.full(n, index))
+    which = np.concatenate(which)
+    st = np.concatenate(st)
     origin = np.stack([r.origin for r in rects])[which]
     edge_u = np.stack([r.edge_u for r in rects])[which]
     edge_v = np.stack([r.edge_v for r in rects])[which]
@@ -126,10 +143,10 @@ def room_surfels(
     quats = rotation_to_quaternion(rotations)
 
     spacing = np.sqrt(areas.sum() / count)
-    scales = spacing * pixels_per_surfel * rng.uniform(0.3, 0.6, size=(count, 2))
+    scales = spacing * surfel_size * rng.uniform(0.5, 0.8, size=(count, 2))
     pattern = 0.08 * np.sin(7.0 * means[:, :1]) * np.cos(5.0 * means[:, 1:2] + 3.0 * means[:, 2:3])
     colors = np.clip(base + pattern + rng.normal(0.0, 0.03, size=(count, 3)), 0.02, 0.98)
-    opacities = rng.uniform(0.35, 0.95, size=count)
+    opacities = rng.uniform(0.6, 0.95, size=count)
 
     sh = np.zeros((count, 16, 3))
     sh_dc = 0.28209479177387814

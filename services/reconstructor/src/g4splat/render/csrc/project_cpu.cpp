@@ -4,9 +4,14 @@
 // transforms M = K [s_u t_u, s_v t_v, p_c], projected centres, depths, camera-facing normals,
 // and the coverage boxes of semantics.md (computed in double, as projection.py does).
 
-#include "project_cpu.h"
+#include "raster_cpu.h"
 
+#include <ATen/Dispatch.h>
 #include <ATen/Parallel.h>
+#include <ATen/core/Tensor.h>
+#include <ATen/ops/empty.h>
+#include <ATen/ops/full.h>
+#include <ATen/ops/zeros.h>
 #include <omp.h>
 
 #include <algorithm>
@@ -26,9 +31,9 @@ struct CameraT {
 };
 
 template <typename T>
-CameraT<T> read_camera(const torch::Tensor& world_to_camera, const torch::Tensor& K) {
-    const auto w2c = world_to_camera.to(torch::kFloat64).contiguous();
-    const auto k = K.to(torch::kFloat64).contiguous();
+CameraT<T> read_camera(const at::Tensor& world_to_camera, const at::Tensor& K) {
+    const auto w2c = world_to_camera.to(at::kDouble).contiguous();
+    const auto k = K.to(at::kDouble).contiguous();
     const double* a = w2c.data_ptr<double>();
     const double* b = k.data_ptr<double>();
     CameraT<T> cam;
@@ -186,7 +191,7 @@ void coverage(const double* M, double mux, double muy, double depth, double opac
 
 int threads_for(int64_t requested) { return requested > 0 ? static_cast<int>(requested) : at::get_num_threads(); }
 
-void check_surfels(const torch::Tensor& means, const torch::Tensor& quats, const torch::Tensor& scales) {
+void check_surfels(const at::Tensor& means, const at::Tensor& quats, const at::Tensor& scales) {
     const int64_t n = means.size(0);
     TORCH_CHECK(means.dim() == 2 && means.size(1) == 3, "means must be [N, 3]");
     TORCH_CHECK(quats.dim() == 2 && quats.size(0) == n && quats.size(1) == 4, "quats must be [N, 4]");
@@ -199,14 +204,14 @@ void check_surfels(const torch::Tensor& means, const torch::Tensor& quats, const
 
 }  // namespace
 
-std::vector<torch::Tensor> project_forward(
-    torch::Tensor means,
-    torch::Tensor quats,
-    torch::Tensor scales,
-    torch::Tensor opacities,
-    torch::Tensor world_to_camera,
-    torch::Tensor K,
-    torch::Tensor screen_offset,
+std::vector<at::Tensor> project_forward(
+    at::Tensor means,
+    at::Tensor quats,
+    at::Tensor scales,
+    at::Tensor opacities,
+    at::Tensor world_to_camera,
+    at::Tensor K,
+    at::Tensor screen_offset,
     int64_t width,
     int64_t height,
     double near,
@@ -216,14 +221,14 @@ std::vector<torch::Tensor> project_forward(
     int64_t num_threads) {
     check_surfels(means, quats, scales);
     const int64_t n = means.size(0);
-    const auto opts = torch::TensorOptions().dtype(means.scalar_type());
-    auto transforms = torch::empty({n, 3, 3}, opts);
-    auto means2d = torch::empty({n, 2}, opts);
-    auto depths = torch::empty({n}, opts);
-    auto normals = torch::empty({n, 3}, opts);
-    auto rects = torch::empty({n, 4}, torch::kInt32);
-    auto radii = torch::empty({n}, torch::kInt32);
-    const auto op = opacities.detach().to(torch::kFloat64).contiguous();
+    const auto opts = at::TensorOptions().dtype(means.scalar_type());
+    auto transforms = at::empty({n, 3, 3}, opts);
+    auto means2d = at::empty({n, 2}, opts);
+    auto depths = at::empty({n}, opts);
+    auto normals = at::empty({n, 3}, opts);
+    auto rects = at::empty({n, 4}, at::kInt);
+    auto radii = at::empty({n}, at::kInt);
+    const auto op = opacities.detach().to(at::kDouble).contiguous();
     screen_offset = screen_offset.to(means.scalar_type()).contiguous();
     const CoverageParams params{width, height, near, far, alpha_min, lowpass_radius_px};
 
@@ -271,25 +276,25 @@ std::vector<torch::Tensor> project_forward(
     return {transforms, means2d, depths, normals, rects, radii};
 }
 
-std::vector<torch::Tensor> project_backward(
-    torch::Tensor means,
-    torch::Tensor quats,
-    torch::Tensor scales,
-    torch::Tensor world_to_camera,
-    torch::Tensor K,
-    torch::Tensor screen_offset,
-    torch::Tensor g_transforms,
-    torch::Tensor g_means2d,
-    torch::Tensor g_depths,
-    torch::Tensor g_normals,
+std::vector<at::Tensor> project_backward(
+    at::Tensor means,
+    at::Tensor quats,
+    at::Tensor scales,
+    at::Tensor world_to_camera,
+    at::Tensor K,
+    at::Tensor screen_offset,
+    at::Tensor g_transforms,
+    at::Tensor g_means2d,
+    at::Tensor g_depths,
+    at::Tensor g_normals,
     int64_t num_threads) {
     check_surfels(means, quats, scales);
     const int64_t n = means.size(0);
-    const auto opts = torch::TensorOptions().dtype(means.scalar_type());
-    auto d_means = torch::empty({n, 3}, opts);
-    auto d_quats = torch::empty({n, 4}, opts);
-    auto d_scales = torch::empty({n, 2}, opts);
-    auto d_offset = torch::empty({n, 2}, opts);
+    const auto opts = at::TensorOptions().dtype(means.scalar_type());
+    auto d_means = at::empty({n, 3}, opts);
+    auto d_quats = at::empty({n, 4}, opts);
+    auto d_scales = at::empty({n, 2}, opts);
+    auto d_offset = at::empty({n, 2}, opts);
     screen_offset = screen_offset.to(means.scalar_type()).contiguous();
     g_transforms = g_transforms.contiguous();
     g_means2d = g_means2d.contiguous();

@@ -3,18 +3,21 @@
 // The per-surfel projection is in project_cpu.cpp (twin of projection.py); this file does the
 // per-pixel part and its analytic backward, following ../semantics.md exactly:
 //   bin_surfels : depth sort of the visible surfels and their lists per 16x16 tile
-//   forward     : per tile (OpenMP, dynamic), surfels front to back over the pixels of their
+//   composite_forward : per tile (OpenMP, dynamic), surfels front to back over the pixels of their
 //                 coverage box, early stop per pixel and per tile
-//   backward    : per tile, back to front, recovering transmittance by division as the
+//   composite_backward : per tile, back to front, recovering transmittance by division as the
 //                 3DGS/2DGS CUDA kernels do; gradients go to one slot per (tile, surfel)
 //                 entry, then a serial pass adds the slots per surfel (no atomics, and the
 //                 result does not depend on the thread count).
 
-#include <torch/extension.h>
+#include "raster_cpu.h"
 
-#include "project_cpu.h"
-
+#include <ATen/Dispatch.h>
 #include <ATen/Parallel.h>
+#include <ATen/core/Tensor.h>
+#include <ATen/ops/empty.h>
+#include <ATen/ops/full.h>
+#include <ATen/ops/zeros.h>
 #include <omp.h>
 
 #include <algorithm>
@@ -137,8 +140,11 @@ void set_conic(Surfel<T>& s, double rho_skip, double lowpass_var) {
     s.has_conic = s.conic[0] > 0.0;
 }
 
-// Longest row segment a tile can hand to eval_row (RasterConfig.tile_size <= 64).
-constexpr int64_t kMaxRow = 64;
+// Pixels evaluated together: one AVX2 vector of floats. Rows of a tile are processed in aligned
+// groups of kLanes pixels with masks; a tile's per-pixel state has rows of `lane_stride(tile)`.
+constexpr int32_t kLanes = 8;
+
+inline int64_t lane_stride(int64_t tile) { return (tile + kLanes - 1) / kLanes * kLanes; }
 
 // exp(x) for x <= 0, to 1 ulp: Cody-Waite reduction by ln 2 and a degree-7 polynomial (Cephes
 // coefficients). Branch-free, so the row loop below vectorises; glibc's expf does not.
@@ -162,29 +168,19 @@ inline float fast_exp(float x) {
 
 inline double fast_exp(double x) { return std::exp(x); }
 
-// One pair as the backward uses it.
-template <typename T>
-struct PairEval {
-    T hu[3], hv[3];
-    T u, v, c2;
-    T G, alpha, z;
-    bool use3d;
-    bool clamped;
-};
-
-// The per-pair maths of semantics.md for one surfel over pixels x0 .. x0 + n - 1 of row y, up to
-// the opacity: forward and backward both call it, so the backward sees bit-identical alphas.
+// The per-pair maths of semantics.md for one surfel over pixels x0 .. x0 + kLanes - 1 of row y,
+// up to the opacity: forward and backward both call it, so the backward sees bit-identical alphas.
 template <typename T>
 struct RowEval {
-    T G[kMaxRow];  // max of the surfel and low-pass Gaussians
-    T z[kMaxRow];  // pair depth
-    T u[kMaxRow], v[kMaxRow], c2[kMaxRow];  // intersection in surfel units, cross product z
-    int32_t use3d[kMaxRow];  // the surfel Gaussian won over the low-pass filter
-    int32_t ok[kMaxRow];  // c2 != 0, within the widened cutoff, not nearer than near
+    T G[kLanes];  // max of the surfel and low-pass Gaussians
+    T z[kLanes];  // pair depth
+    T u[kLanes], v[kLanes], inv_c2[kLanes];  // intersection in surfel units, 1 / cross product z
+    int32_t use3d[kLanes];  // the surfel Gaussian won over the low-pass filter
+    int32_t ok[kLanes];  // c2 != 0, within the widened cutoff, not nearer than near
 };
 
 template <typename T>
-inline void eval_row(const Surfel<T>& s, int64_t y, int64_t x0, int64_t n, T inv_sq, T near, RowEval<T>& row) {
+inline void eval_row(const Surfel<T>& s, int64_t y, int64_t x0, T inv_sq, T near, RowEval<T>& row) {
     const T m0 = s.m[0], m1 = s.m[1], m2 = s.m[2], m6 = s.m[6], m7 = s.m[7], m8 = s.m[8];
     const T fy = static_cast<T>(y);
     const T hv0 = fy * m6 - s.m[3];
@@ -198,11 +194,10 @@ inline void eval_row(const Surfel<T>& s, int64_t y, int64_t x0, int64_t n, T inv
     T* __restrict Z = row.z;
     T* __restrict U = row.u;
     T* __restrict V = row.v;
-    T* __restrict C2 = row.c2;
+    T* __restrict IC2 = row.inv_c2;
     int32_t* __restrict USE = row.use3d;
     int32_t* __restrict OK = row.ok;
-    const int32_t count = static_cast<int32_t>(n);
-    for (int32_t j = 0; j < count; ++j) {
+    for (int32_t j = 0; j < kLanes; ++j) {
         const T fx = fx0 + static_cast<T>(j);
         const T hu0 = fx * m6 - m0;
         const T hu1 = fx * m7 - m1;
@@ -224,7 +219,7 @@ inline void eval_row(const Surfel<T>& s, int64_t y, int64_t x0, int64_t n, T inv
         Z[j] = z;
         U[j] = u;
         V[j] = v;
-        C2[j] = c2_safe;
+        IC2[j] = T(1) / c2_safe;
         USE[j] = use3d;
         // The last test: the ray meets the surfel plane nearer than the near plane (or behind
         // the camera).
@@ -244,18 +239,18 @@ int resolve_threads(int64_t requested) {
 }
 
 void check_inputs(
-    const torch::Tensor& means2d,
-    const torch::Tensor& transforms,
-    const torch::Tensor& opacities,
-    const torch::Tensor& channels,
-    const torch::Tensor& rects) {
+    const at::Tensor& means2d,
+    const at::Tensor& transforms,
+    const at::Tensor& opacities,
+    const at::Tensor& channels,
+    const at::Tensor& rects) {
     const int64_t n = means2d.size(0);
     TORCH_CHECK(means2d.dim() == 2 && means2d.size(1) == 2, "means2d must be [N, 2]");
     TORCH_CHECK(transforms.dim() == 3 && transforms.size(0) == n && transforms.size(1) == 3 && transforms.size(2) == 3,
                 "transforms must be [N, 3, 3]");
     TORCH_CHECK(opacities.dim() == 1 && opacities.size(0) == n, "opacities must be [N]");
     TORCH_CHECK(channels.dim() == 2 && channels.size(0) == n, "channels must be [N, C]");
-    TORCH_CHECK(rects.dim() == 2 && rects.size(0) == n && rects.size(1) == 4 && rects.scalar_type() == torch::kInt32,
+    TORCH_CHECK(rects.dim() == 2 && rects.size(0) == n && rects.size(1) == 4 && rects.scalar_type() == at::kInt,
                 "rects must be int32 [N, 4]");
     for (const auto* t : {&means2d, &transforms, &opacities, &channels, &rects}) {
         TORCH_CHECK(t->device().is_cpu() && t->is_contiguous(), "inputs must be contiguous CPU tensors");
@@ -267,11 +262,11 @@ void check_inputs(
 
 template <typename T>
 std::vector<Surfel<T>> pack_surfels(
-    const torch::Tensor& order,
-    const torch::Tensor& means2d,
-    const torch::Tensor& transforms,
-    const torch::Tensor& opacities,
-    const torch::Tensor& rects,
+    const at::Tensor& order,
+    const at::Tensor& means2d,
+    const at::Tensor& transforms,
+    const at::Tensor& opacities,
+    const at::Tensor& rects,
     const Constants& k) {
     const int64_t v = order.size(0);
     const int32_t* ord = order.data_ptr<int32_t>();
@@ -302,7 +297,7 @@ std::vector<Surfel<T>> pack_surfels(
 }
 
 template <typename T>
-std::vector<T> pack_channels(const torch::Tensor& order, const torch::Tensor& channels) {
+std::vector<T> pack_channels(const at::Tensor& order, const at::Tensor& channels) {
     const int64_t v = order.size(0);
     const int64_t c = channels.size(1);
     const int32_t* ord = order.data_ptr<int32_t>();
@@ -318,13 +313,15 @@ std::vector<T> pack_channels(const torch::Tensor& order, const torch::Tensor& ch
 // Binning
 // --------------------------------------------------------------------------------------------
 
-std::vector<torch::Tensor> bin_surfels(
-    torch::Tensor rects, torch::Tensor depths, int64_t width, int64_t height, int64_t tile_size) {
-    TORCH_CHECK(rects.scalar_type() == torch::kInt32 && rects.dim() == 2 && rects.size(1) == 4, "rects must be int32 [N, 4]");
+}  // namespace
+
+std::vector<at::Tensor> bin_surfels(
+    at::Tensor rects, at::Tensor depths, int64_t width, int64_t height, int64_t tile_size) {
+    TORCH_CHECK(rects.scalar_type() == at::kInt && rects.dim() == 2 && rects.size(1) == 4, "rects must be int32 [N, 4]");
     TORCH_CHECK(depths.dim() == 1 && depths.size(0) == rects.size(0), "depths must be [N]");
     TORCH_CHECK(tile_size > 0 && width > 0 && height > 0, "bad image or tile size");
     rects = rects.contiguous();
-    const torch::Tensor keys = depths.detach().to(torch::kFloat64).contiguous();
+    const at::Tensor keys = depths.detach().to(at::kDouble).contiguous();
     const int64_t n = rects.size(0);
     const int32_t* rc = rects.data_ptr<int32_t>();
     const double* key = keys.data_ptr<double>();
@@ -353,9 +350,9 @@ std::vector<torch::Tensor> bin_surfels(
     const int64_t n_isect = counts[grid.count()];
     TORCH_CHECK(n_isect < std::numeric_limits<int32_t>::max(), "too many tile-surfel intersections: ", n_isect);
 
-    auto offsets = torch::empty({grid.count() + 1}, torch::kInt32);
-    auto isect = torch::empty({n_isect}, torch::kInt32);
-    auto order_t = torch::empty({static_cast<int64_t>(order.size())}, torch::kInt32);
+    auto offsets = at::empty({grid.count() + 1}, at::kInt);
+    auto isect = at::empty({n_isect}, at::kInt);
+    auto order_t = at::empty({static_cast<int64_t>(order.size())}, at::kInt);
     int32_t* off = offsets.data_ptr<int32_t>();
     int32_t* lst = isect.data_ptr<int32_t>();
     std::vector<int64_t> cursor(counts.begin(), counts.end() - 1);
@@ -374,6 +371,9 @@ std::vector<torch::Tensor> bin_surfels(
     return {order_t, offsets, isect};
 }
 
+namespace {
+
+
 // --------------------------------------------------------------------------------------------
 // Forward
 // --------------------------------------------------------------------------------------------
@@ -382,6 +382,70 @@ std::vector<torch::Tensor> bin_surfels(
 // (list position after the last composited surfel, list position of the median surfel or -1).
 enum StateField { kTransmittance = 0, kWeightSum = 1, kDepthSum = 2, kDepthSqSum = 3, kStateFields = 4 };
 enum IndexField { kLast = 0, kMedian = 1, kIndexFields = 2 };
+
+// Per-pixel compositing state of one tile, one array per quantity (structure of arrays), so
+// that the loops over the pixels of a row vectorise.
+template <typename T>
+struct TileForwardState {
+    std::vector<T> trans, acc, wsum, dsum, d2sum, median;  // acc: C planes
+    std::vector<int32_t> last, median_pos, done;
+    explicit TileForwardState(size_t plane, int64_t C)
+        : trans(plane), acc(plane * C), wsum(plane), dsum(plane), d2sum(plane), median(plane), last(plane),
+          median_pos(plane), done(plane) {}
+};
+
+// Composites one surfel over the lanes lo..hi of a group of kLanes pixels at tile index li0;
+// returns how many of them stopped. Same decisions as semantics.md, written branch-free.
+template <typename T>
+inline int32_t composite_row(
+    const RowEval<T>& row, int32_t lo, int32_t hi, int64_t li0, int32_t e, T opacity, const T* color, int64_t C,
+    size_t plane, T alpha_min, T alpha_max, T t_min, T t_median, TileForwardState<T>& st, T* weights) {
+    T* __restrict trans = st.trans.data() + li0;
+    T* __restrict wsum = st.wsum.data() + li0;
+    T* __restrict dsum = st.dsum.data() + li0;
+    T* __restrict d2sum = st.d2sum.data() + li0;
+    T* __restrict median = st.median.data() + li0;
+    int32_t* __restrict last = st.last.data() + li0;
+    int32_t* __restrict median_pos = st.median_pos.data() + li0;
+    int32_t* __restrict done = st.done.data() + li0;
+    T* __restrict w_out = weights;
+    const T* __restrict G = row.G;
+    const T* __restrict Z = row.z;
+    const int32_t* __restrict ok = row.ok;
+    int32_t stops = 0;
+#pragma omp simd reduction(+ : stops)
+    for (int32_t j = 0; j < kLanes; ++j) {
+        const T raw = opacity * G[j];
+        const T alpha = raw > alpha_max ? alpha_max : raw;
+        const int32_t hit = (j >= lo) & (j <= hi) & ok[j] & (done[j] == 0) & (alpha >= alpha_min);
+        const T t_before = trans[j];
+        const T t_after = t_before * (T(1) - alpha);
+        const int32_t stop = hit & (t_after < t_min);
+        const int32_t composite = hit & !stop;
+        const T w = composite ? alpha * t_before : T(0);
+        const T z = Z[j];
+        wsum[j] += w;
+        dsum[j] += w * z;
+        d2sum[j] += w * z * z;
+        const int32_t is_median = composite & (t_before > t_median) & (t_after <= t_median);
+        median[j] = is_median ? z : median[j];
+        median_pos[j] = is_median ? e : median_pos[j];
+        trans[j] = composite ? t_after : t_before;
+        last[j] = composite ? e + 1 : last[j];
+        done[j] = stop ? 1 : done[j];
+        stops += stop;
+        w_out[j] = w;
+    }
+    for (int64_t c = 0; c < C; ++c) {
+        T* __restrict a = st.acc.data() + c * plane + li0;
+        const T value = color[c];
+#pragma omp simd
+        for (int32_t j = 0; j < kLanes; ++j) {
+            a[j] += w_out[j] * value;
+        }
+    }
+    return stops;
+}
 
 template <typename T>
 void forward_impl(
@@ -411,11 +475,11 @@ void forward_impl(
 
 #pragma omp parallel num_threads(threads)
     {
-        const size_t npix_max = static_cast<size_t>(ts * ts);
-        std::vector<T> trans(npix_max), acc(npix_max * C), wsum(npix_max), dsum(npix_max), d2sum(npix_max), median(npix_max);
-        std::vector<int32_t> last(npix_max), median_pos(npix_max);
-        std::vector<uint8_t> done(npix_max);
+        const int64_t stride = lane_stride(ts);
+        const size_t plane = static_cast<size_t>(stride * ts);
+        TileForwardState<T> st(plane, C);
         RowEval<T> row;
+        T weights[kLanes];
 
 #pragma omp for schedule(dynamic, 1)
         for (int64_t tile = 0; tile < n_tiles; ++tile) {
@@ -429,15 +493,15 @@ void forward_impl(
             const int32_t start = offsets[tile];
             const int32_t end = offsets[tile + 1];
 
-            std::fill(trans.begin(), trans.begin() + npix, T(1));
-            std::fill(acc.begin(), acc.begin() + npix * C, T(0));
-            std::fill(wsum.begin(), wsum.begin() + npix, T(0));
-            std::fill(dsum.begin(), dsum.begin() + npix, T(0));
-            std::fill(d2sum.begin(), d2sum.begin() + npix, T(0));
-            std::fill(median.begin(), median.begin() + npix, T(0));
-            std::fill(last.begin(), last.begin() + npix, start);
-            std::fill(median_pos.begin(), median_pos.begin() + npix, -1);
-            std::fill(done.begin(), done.begin() + npix, 0);
+            std::fill(st.trans.begin(), st.trans.end(), T(1));
+            std::fill(st.acc.begin(), st.acc.end(), T(0));
+            std::fill(st.wsum.begin(), st.wsum.end(), T(0));
+            std::fill(st.dsum.begin(), st.dsum.end(), T(0));
+            std::fill(st.d2sum.begin(), st.d2sum.end(), T(0));
+            std::fill(st.median.begin(), st.median.end(), T(0));
+            std::fill(st.last.begin(), st.last.end(), start);
+            std::fill(st.median_pos.begin(), st.median_pos.end(), -1);
+            std::fill(st.done.begin(), st.done.end(), 0);
             int64_t n_done = 0;
 
             for (int32_t e = start; e < end && n_done < npix; ++e) {
@@ -451,87 +515,62 @@ void forward_impl(
                     if (!row_span(s, y, xa, xb, x_lo, x_hi)) {
                         continue;
                     }
-                    eval_row(s, y, x_lo, x_hi - x_lo + 1, inv_sq, near, row);
-                    const int64_t li0 = (y - py0) * tw + (x_lo - px0);
-                    for (int64_t j = 0; j <= x_hi - x_lo; ++j) {
-                        const int64_t li = li0 + j;
-                        if (done[li] || !row.ok[j]) {
-                            continue;
-                        }
-                        const T raw = s.opacity * row.G[j];
-                        const T alpha = raw > alpha_max ? alpha_max : raw;
-                        if (alpha < alpha_min) {
-                            continue;
-                        }
-                        const T z = row.z[j];
-                        const T t_before = trans[li];
-                        const T t_after = t_before * (T(1) - alpha);
-                        if (t_after < t_min) {
-                            done[li] = 1;
-                            ++n_done;
-                            continue;
-                        }
-                        const T w = alpha * t_before;
-                        T* a = acc.data() + li * C;
-                        for (int64_t c = 0; c < C; ++c) {
-                            a[c] += w * color[c];
-                        }
-                        wsum[li] += w;
-                        dsum[li] += w * z;
-                        d2sum[li] += w * z * z;
-                        if (t_before > t_median && t_after <= t_median) {
-                            median[li] = z;
-                            median_pos[li] = e;
-                        }
-                        trans[li] = t_after;
-                        last[li] = e + 1;
+                    const int64_t a = x_lo - px0, b = x_hi - px0;
+                    for (int64_t base = a / kLanes * kLanes; base <= b; base += kLanes) {
+                        eval_row(s, y, px0 + base, inv_sq, near, row);
+                        const int64_t li0 = (y - py0) * stride + base;
+                        n_done += composite_row(row, static_cast<int32_t>(a - base), static_cast<int32_t>(b - base), li0,
+                                                e, s.opacity, color, C, plane, alpha_min, alpha_max, t_min, t_median,
+                                                st, weights);
                     }
                 }
             }
 
             for (int64_t y = py0; y <= py1; ++y) {
                 for (int64_t x = px0; x <= px1; ++x) {
-                    const int64_t li = (y - py0) * tw + (x - px0);
+                    const int64_t li = (y - py0) * stride + (x - px0);
                     const int64_t pix = y * grid.width + x;
                     for (int64_t c = 0; c < C; ++c) {
-                        out_image[pix * C + c] = acc[li * C + c];
+                        out_image[pix * C + c] = st.acc[c * plane + li];
                     }
-                    out_alpha[pix] = T(1) - trans[li];
-                    out_depth_sum[pix] = dsum[li];
-                    out_median[pix] = median[li];
-                    out_distortion[pix] = wsum[li] * d2sum[li] - dsum[li] * dsum[li];
-                    T* st = out_state + pix * kStateFields;
-                    st[kTransmittance] = trans[li];
-                    st[kWeightSum] = wsum[li];
-                    st[kDepthSum] = dsum[li];
-                    st[kDepthSqSum] = d2sum[li];
-                    out_index[pix * kIndexFields + kLast] = last[li];
-                    out_index[pix * kIndexFields + kMedian] = median_pos[li];
+                    out_alpha[pix] = T(1) - st.trans[li];
+                    out_depth_sum[pix] = st.dsum[li];
+                    out_median[pix] = st.median[li];
+                    out_distortion[pix] = st.wsum[li] * st.d2sum[li] - st.dsum[li] * st.dsum[li];
+                    T* state = out_state + pix * kStateFields;
+                    state[kTransmittance] = st.trans[li];
+                    state[kWeightSum] = st.wsum[li];
+                    state[kDepthSum] = st.dsum[li];
+                    state[kDepthSqSum] = st.d2sum[li];
+                    out_index[pix * kIndexFields + kLast] = st.last[li];
+                    out_index[pix * kIndexFields + kMedian] = st.median_pos[li];
                 }
             }
         }
     }
 }
 
-torch::TensorOptions like(const torch::Tensor& t) { return torch::TensorOptions().dtype(t.scalar_type()); }
+at::TensorOptions like(const at::Tensor& t) { return at::TensorOptions().dtype(t.scalar_type()); }
 
-torch::Tensor allocate(at::IntArrayRef shape, torch::TensorOptions opts, bool poison) {
+at::Tensor allocate(at::IntArrayRef shape, at::TensorOptions opts, bool poison) {
     if (poison) {
-        return opts.dtype() == torch::kInt32 ? torch::full(shape, -7, opts)
-                                              : torch::full(shape, std::numeric_limits<double>::quiet_NaN(), opts);
+        return opts.dtype() == at::kInt ? at::full(shape, -7, opts)
+                                              : at::full(shape, std::numeric_limits<double>::quiet_NaN(), opts);
     }
-    return torch::empty(shape, opts);
+    return at::empty(shape, opts);
 }
 
-std::vector<torch::Tensor> forward(
-    torch::Tensor means2d,
-    torch::Tensor transforms,
-    torch::Tensor opacities,
-    torch::Tensor channels,
-    torch::Tensor rects,
-    torch::Tensor order,
-    torch::Tensor offsets,
-    torch::Tensor isect,
+}  // namespace
+
+std::vector<at::Tensor> composite_forward(
+    at::Tensor means2d,
+    at::Tensor transforms,
+    at::Tensor opacities,
+    at::Tensor channels,
+    at::Tensor rects,
+    at::Tensor order,
+    at::Tensor offsets,
+    at::Tensor isect,
     int64_t width,
     int64_t height,
     int64_t tile_size,
@@ -555,7 +594,7 @@ std::vector<torch::Tensor> forward(
     auto median = allocate({height, width}, opts, poison);
     auto distortion = allocate({height, width}, opts, poison);
     auto state = allocate({height, width, kStateFields}, opts, poison);
-    auto index = allocate({height, width, kIndexFields}, torch::TensorOptions().dtype(torch::kInt32), poison);
+    auto index = allocate({height, width, kIndexFields}, at::TensorOptions().dtype(at::kInt), poison);
 
     AT_DISPATCH_FLOATING_TYPES(means2d.scalar_type(), "g4splat_raster_forward", [&] {
         const auto surfels = pack_surfels<scalar_t>(order, means2d, transforms, opacities, rects, k);
@@ -569,12 +608,177 @@ std::vector<torch::Tensor> forward(
     return {image, alpha, depth_sum, median, distortion, state, index};
 }
 
+namespace {
+
+
 // --------------------------------------------------------------------------------------------
 // Backward
 // --------------------------------------------------------------------------------------------
 
 // Gradient slot per (tile, surfel) entry: d means2d (2), d transform (9), d opacity (1), d channels (C).
 constexpr int64_t kSlotFixed = 12;
+
+// Per-pixel backward state of one tile, structure of arrays (see TileForwardState).
+template <typename T>
+struct TileBackwardState {
+    // Running transmittance, and the value "behind" the current surfel for each channel, for
+    // depth and for the distortion term (3DGS's accum_rec).
+    std::vector<T> trans, rest, rest_z, rest_e;
+    std::vector<T> g_ch, g_alpha, g_depth, g_median, g_dist;  // output gradients
+    std::vector<T> t_final, A, D, D2;
+    std::vector<int32_t> last, median_pos;
+    explicit TileBackwardState(size_t plane, int64_t C)
+        : trans(plane), rest(plane * C), rest_z(plane), rest_e(plane), g_ch(plane * C), g_alpha(plane),
+          g_depth(plane), g_median(plane), g_dist(plane), t_final(plane), A(plane), D(plane), D2(plane),
+          last(plane), median_pos(plane) {}
+};
+
+// Per-pixel values of one row that the three passes of backward_row share.
+template <typename T>
+struct RowBackward {
+    T alpha[kLanes], t_before[kLanes], w[kLanes], d_alpha[kLanes];
+    int32_t active[kLanes], clamped[kLanes];
+};
+
+// Back-propagates through one surfel over the lanes lo..hi of a group of kLanes pixels (tile
+// index li0, first pixel x0), undoing its compositing step in the per-pixel state, and adds its
+// gradients to `grad` (slot layout).
+template <typename T>
+inline void backward_row(
+    const Surfel<T>& s, const RowEval<T>& row, int32_t lo, int32_t hi, int64_t li0, int64_t x0, int64_t y, int32_t e,
+    const T* color, int64_t C, size_t plane, T alpha_min, T alpha_max, T inv_sq, TileBackwardState<T>& st,
+    RowBackward<T>& rb, T* grad) {
+    const T opacity = s.opacity;
+    {
+        T* __restrict trans = st.trans.data() + li0;
+        const int32_t* __restrict last = st.last.data() + li0;
+        T* __restrict alpha_out = rb.alpha;
+        T* __restrict tb_out = rb.t_before;
+        T* __restrict w_out = rb.w;
+        T* __restrict da_out = rb.d_alpha;
+        int32_t* __restrict act_out = rb.active;
+        int32_t* __restrict clamp_out = rb.clamped;
+        const T* __restrict G = row.G;
+        const int32_t* __restrict ok = row.ok;
+#pragma omp simd
+        for (int32_t j = 0; j < kLanes; ++j) {
+            const T raw = opacity * G[j];
+            const int32_t clamped = raw > alpha_max;
+            const T alpha = clamped ? alpha_max : raw;
+            const int32_t active = (j >= lo) & (j <= hi) & ok[j] & (e < last[j]) & (alpha >= alpha_min);
+            const T t_before = trans[j] / (T(1) - alpha);
+            trans[j] = active ? t_before : trans[j];
+            alpha_out[j] = alpha;
+            tb_out[j] = t_before;
+            w_out[j] = active ? alpha * t_before : T(0);
+            da_out[j] = T(0);
+            act_out[j] = active;
+            clamp_out[j] = clamped;
+        }
+    }
+    T* g_col = grad + kSlotFixed;
+    for (int64_t c = 0; c < C; ++c) {
+        T* __restrict rest = st.rest.data() + c * plane + li0;
+        const T* __restrict gc = st.g_ch.data() + c * plane + li0;
+        const T* __restrict alpha = rb.alpha;
+        const T* __restrict w = rb.w;
+        const int32_t* __restrict active = rb.active;
+        T* __restrict d_alpha = rb.d_alpha;
+        const T value = color[c];
+        T sum = T(0);
+#pragma omp simd reduction(+ : sum)
+        for (int32_t j = 0; j < kLanes; ++j) {
+            sum += gc[j] * w[j];
+            d_alpha[j] += active[j] ? gc[j] * (value - rest[j]) : T(0);
+            rest[j] = active[j] ? alpha[j] * value + (T(1) - alpha[j]) * rest[j] : rest[j];
+        }
+        g_col[c] += sum;
+    }
+
+    T* __restrict rest_z = st.rest_z.data() + li0;
+    T* __restrict rest_e = st.rest_e.data() + li0;
+    const T* __restrict gz = st.g_depth.data() + li0;
+    const T* __restrict gd = st.g_dist.data() + li0;
+    const T* __restrict gm = st.g_median.data() + li0;
+    const T* __restrict ga = st.g_alpha.data() + li0;
+    const T* __restrict t_final = st.t_final.data() + li0;
+    const T* __restrict A = st.A.data() + li0;
+    const T* __restrict D = st.D.data() + li0;
+    const T* __restrict D2 = st.D2.data() + li0;
+    const int32_t* __restrict median_pos = st.median_pos.data() + li0;
+    const T* __restrict alpha = rb.alpha;
+    const T* __restrict t_before = rb.t_before;
+    const T* __restrict w = rb.w;
+    const T* __restrict d_alpha_ch = rb.d_alpha;
+    const int32_t* __restrict active = rb.active;
+    const int32_t* __restrict clamped = rb.clamped;
+    const T* __restrict G = row.G;
+    const T* __restrict Z = row.z;
+    const T* __restrict U = row.u;
+    const T* __restrict V = row.v;
+    const T* __restrict IC2 = row.inv_c2;
+    const int32_t* __restrict use3d = row.use3d;
+    const T m0 = s.m[0], m1 = s.m[1], m2 = s.m[2], m3 = s.m[3], m4 = s.m[4], m5 = s.m[5];
+    const T m6 = s.m[6], m7 = s.m[7], m8 = s.m[8];
+    const T fy = static_cast<T>(y);
+    const T hv0 = fy * m6 - m3, hv1 = fy * m7 - m4, hv2 = fy * m8 - m5;
+    const T fx0 = static_cast<T>(x0);
+    T s_mx = 0, s_my = 0, s_op = 0;
+    T s0 = 0, s1 = 0, s2 = 0, s3 = 0, s4 = 0, s5 = 0, s6 = 0, s7 = 0, s8 = 0;
+#pragma omp simd reduction(+ : s_mx, s_my, s_op, s0, s1, s2, s3, s4, s5, s6, s7, s8)
+    for (int32_t j = 0; j < kLanes; ++j) {
+        const int32_t act = active[j];
+        const T a = alpha[j];
+        const T keep = T(1) - a;
+        const T z = Z[j];
+        const T e_val = D2[j] + A[j] * z * z - T(2) * D[j] * z;
+        T dA = d_alpha_ch[j] + gz[j] * (z - rest_z[j]) + gd[j] * (e_val - rest_e[j]);
+        rest_z[j] = act ? a * z + keep * rest_z[j] : rest_z[j];
+        rest_e[j] = act ? a * e_val + keep * rest_e[j] : rest_e[j];
+        dA = dA * t_before[j] + ga[j] * t_final[j] / keep;
+        const T wj = w[j];
+        const T dz = gz[j] * wj + gd[j] * wj * T(2) * (A[j] * z - D[j]) + (median_pos[j] == e ? gm[j] : T(0));
+        const int32_t free_alpha = act & !clamped[j];
+        const T g = G[j];
+        s_op += free_alpha ? dA * g : T(0);
+        const T d_rho = free_alpha ? T(-0.5) * g * dA * opacity : T(0);
+        // Surfel Gaussian won: through (u, v) = (c_1, c_2) / c_3, c = h_u x h_v.
+        const T u = U[j], v = V[j], ic2 = IC2[j];
+        const T du = d_rho * T(2) * u + dz * m6;
+        const T dv = d_rho * T(2) * v + dz * m7;
+        const T g0 = du * ic2, g1 = dv * ic2, g2 = -(du * u + dv * v) * ic2;
+        const T fx = fx0 + static_cast<T>(j);
+        const T hu0 = fx * m6 - m0, hu1 = fx * m7 - m1, hu2 = fx * m8 - m2;
+        const T dhu0 = hv1 * g2 - hv2 * g1, dhu1 = hv2 * g0 - hv0 * g2, dhu2 = hv0 * g1 - hv1 * g0;
+        const T dhv0 = g1 * hu2 - g2 * hu1, dhv1 = g2 * hu0 - g0 * hu2, dhv2 = g0 * hu1 - g1 * hu0;
+        const int32_t m3d = act & use3d[j];
+        const int32_t m2d = act & !use3d[j];
+        s0 += m3d ? -dhu0 : T(0);
+        s1 += m3d ? -dhu1 : T(0);
+        s2 += m3d ? -dhu2 : T(0);
+        s3 += m3d ? -dhv0 : T(0);
+        s4 += m3d ? -dhv1 : T(0);
+        s5 += m3d ? -dhv2 : T(0);
+        s6 += m3d ? dz * u + fx * dhu0 + fy * dhv0 : T(0);
+        s7 += m3d ? dz * v + fx * dhu1 + fy * dhv1 : T(0);
+        s8 += act ? (m3d ? dz + fx * dhu2 + fy * dhv2 : dz) : T(0);
+        // Low-pass filter won: through rho_2d = inv_sq |(x, y) - mu|^2; z is the centre depth.
+        s_mx += m2d ? d_rho * inv_sq * T(2) * (s.mx - fx) : T(0);
+        s_my += m2d ? d_rho * inv_sq * T(2) * (s.my - fy) : T(0);
+    }
+    grad[0] += s_mx;
+    grad[1] += s_my;
+    grad[2] += s0;
+    grad[3] += s1;
+    grad[4] += s2;
+    grad[5] += s3;
+    grad[6] += s4;
+    grad[7] += s5;
+    grad[8] += s6;
+    grad[9] += s7;
+    grad[10] += s8;
+    grad[11] += s_op;
+}
 
 template <typename T>
 void backward_impl(
@@ -604,15 +808,12 @@ void backward_impl(
 
 #pragma omp parallel num_threads(threads)
     {
-        const size_t npix_max = static_cast<size_t>(ts * ts);
-        // Per pixel: running transmittance, and the colour "behind" the current surfel for each
-        // channel, for depth and for the distortion term.
-        std::vector<T> trans(npix_max), rest(npix_max * C), rest_z(npix_max), rest_e(npix_max);
-        std::vector<T> gch(npix_max * C), ga(npix_max), gz(npix_max), gm(npix_max), gd(npix_max);
-        std::vector<T> t_final(npix_max), A(npix_max), D(npix_max), D2(npix_max);
-        std::vector<int32_t> last(npix_max), median_pos(npix_max);
+        const int64_t stride = lane_stride(ts);
+        const size_t plane = static_cast<size_t>(stride * ts);
+        TileBackwardState<T> st(plane, C);
         std::vector<T> grad(static_cast<size_t>(slot_size));
         RowEval<T> row;
+        RowBackward<T> rb;
 
 #pragma omp for schedule(dynamic, 1)
         for (int64_t tile = 0; tile < n_tiles; ++tile) {
@@ -621,34 +822,39 @@ void backward_impl(
             const int64_t px0 = tx * ts, py0 = ty * ts;
             const int64_t px1 = std::min(px0 + ts, grid.width) - 1;
             const int64_t py1 = std::min(py0 + ts, grid.height) - 1;
-            const int64_t tw = px1 - px0 + 1;
             const int32_t start = offsets[tile];
             const int32_t end = offsets[tile + 1];
 
+            // Lanes outside the image keep last = start: never active.
+            std::fill(st.trans.begin(), st.trans.end(), T(1));
+            std::fill(st.t_final.begin(), st.t_final.end(), T(1));
+            std::fill(st.last.begin(), st.last.end(), start);
+            std::fill(st.median_pos.begin(), st.median_pos.end(), -1);
+            for (auto* v : {&st.rest, &st.g_ch, &st.rest_z, &st.rest_e, &st.g_alpha, &st.g_depth, &st.g_median,
+                            &st.g_dist, &st.A, &st.D, &st.D2}) {
+                std::fill(v->begin(), v->end(), T(0));
+            }
             int32_t max_last = start;
             for (int64_t y = py0; y <= py1; ++y) {
                 for (int64_t x = px0; x <= px1; ++x) {
-                    const int64_t li = (y - py0) * tw + (x - px0);
+                    const int64_t li = (y - py0) * stride + (x - px0);
                     const int64_t pix = y * grid.width + x;
-                    const T* st = state + pix * kStateFields;
-                    trans[li] = st[kTransmittance];
-                    t_final[li] = st[kTransmittance];
-                    A[li] = st[kWeightSum];
-                    D[li] = st[kDepthSum];
-                    D2[li] = st[kDepthSqSum];
-                    last[li] = index[pix * kIndexFields + kLast];
-                    median_pos[li] = index[pix * kIndexFields + kMedian];
-                    max_last = std::max(max_last, last[li]);
+                    const T* sv = state + pix * kStateFields;
+                    st.trans[li] = sv[kTransmittance];
+                    st.t_final[li] = sv[kTransmittance];
+                    st.A[li] = sv[kWeightSum];
+                    st.D[li] = sv[kDepthSum];
+                    st.D2[li] = sv[kDepthSqSum];
+                    st.last[li] = index[pix * kIndexFields + kLast];
+                    st.median_pos[li] = index[pix * kIndexFields + kMedian];
+                    max_last = std::max(max_last, st.last[li]);
                     for (int64_t c = 0; c < C; ++c) {
-                        gch[li * C + c] = g_image[pix * C + c];
-                        rest[li * C + c] = T(0);
+                        st.g_ch[c * plane + li] = g_image[pix * C + c];
                     }
-                    ga[li] = g_alpha[pix];
-                    gz[li] = g_depth_sum[pix];
-                    gm[li] = g_median[pix];
-                    gd[li] = g_distortion[pix];
-                    rest_z[li] = T(0);
-                    rest_e[li] = T(0);
+                    st.g_alpha[li] = g_alpha[pix];
+                    st.g_depth[li] = g_depth_sum[pix];
+                    st.g_median[li] = g_median[pix];
+                    st.g_dist[li] = g_distortion[pix];
                 }
             }
             for (int32_t e = max_last; e < end; ++e) {
@@ -660,10 +866,6 @@ void backward_impl(
                 const Surfel<T>& s = surfels[r];
                 const T* color = colors.data() + static_cast<int64_t>(r) * C;
                 std::fill(grad.begin(), grad.end(), T(0));
-                T* g_mu = grad.data();
-                T* g_M = grad.data() + 2;
-                T& g_op = grad[11];
-                T* g_col = grad.data() + kSlotFixed;
                 const int64_t ya = std::max<int64_t>(s.y0, py0), yb = std::min<int64_t>(s.y1, py1);
                 const int64_t xa = std::max<int64_t>(s.x0, px0), xb = std::min<int64_t>(s.x1, px1);
                 for (int64_t y = ya; y <= yb; ++y) {
@@ -671,101 +873,20 @@ void backward_impl(
                     if (!row_span(s, y, xa, xb, x_lo, x_hi)) {
                         continue;
                     }
+                    const int64_t a = x_lo - px0, b = x_hi - px0;
+                    const int64_t row_li = (y - py0) * stride;
                     bool any = false;
-                    const int64_t li0 = (y - py0) * tw + (x_lo - px0);
-                    for (int64_t j = 0; j <= x_hi - x_lo; ++j) {
-                        any |= e < last[li0 + j];
+                    for (int64_t x = a; x <= b; ++x) {
+                        any |= e < st.last[row_li + x];
                     }
                     if (!any) {
                         continue;
                     }
-                    eval_row(s, y, x_lo, x_hi - x_lo + 1, inv_sq, near, row);
-                    const T fy = static_cast<T>(y);
-                    for (int64_t j = 0; j <= x_hi - x_lo; ++j) {
-                        const int64_t li = li0 + j;
-                        if (e >= last[li] || !row.ok[j]) {
-                            continue;
-                        }
-                        const T fx = static_cast<T>(x_lo + j);
-                        PairEval<T> p;
-                        p.G = row.G[j];
-                        const T raw = s.opacity * p.G;
-                        p.clamped = raw > alpha_max;
-                        p.alpha = p.clamped ? alpha_max : raw;
-                        if (p.alpha < alpha_min) {
-                            continue;
-                        }
-                        p.z = row.z[j];
-                        p.u = row.u[j];
-                        p.v = row.v[j];
-                        p.c2 = row.c2[j];
-                        p.use3d = row.use3d[j];
-                        p.hu[0] = fx * s.m[6] - s.m[0];
-                        p.hu[1] = fx * s.m[7] - s.m[1];
-                        p.hu[2] = fx * s.m[8] - s.m[2];
-                        p.hv[0] = fy * s.m[6] - s.m[3];
-                        p.hv[1] = fy * s.m[7] - s.m[4];
-                        p.hv[2] = fy * s.m[8] - s.m[5];
-                        const T one_minus = T(1) - p.alpha;
-                        const T t_before = trans[li] / one_minus;
-                        const T w = p.alpha * t_before;
-
-                        T dL_dalpha = T(0);
-                        T* rst = rest.data() + li * C;
-                        const T* gc = gch.data() + li * C;
-                        for (int64_t c = 0; c < C; ++c) {
-                            g_col[c] += gc[c] * w;
-                            dL_dalpha += gc[c] * (color[c] - rst[c]);
-                            rst[c] = p.alpha * color[c] + one_minus * rst[c];
-                        }
-                        const T e_val = D2[li] + A[li] * p.z * p.z - T(2) * D[li] * p.z;
-                        dL_dalpha += gz[li] * (p.z - rest_z[li]) + gd[li] * (e_val - rest_e[li]);
-                        rest_z[li] = p.alpha * p.z + one_minus * rest_z[li];
-                        rest_e[li] = p.alpha * e_val + one_minus * rest_e[li];
-                        dL_dalpha = dL_dalpha * t_before + ga[li] * t_final[li] / one_minus;
-
-                        T dL_dz = gz[li] * w + gd[li] * w * T(2) * (A[li] * p.z - D[li]);
-                        if (e == median_pos[li]) {
-                            dL_dz += gm[li];
-                        }
-                        trans[li] = t_before;
-
-                        T dL_dG = T(0);
-                        if (!p.clamped) {
-                            g_op += dL_dalpha * p.G;
-                            dL_dG = dL_dalpha * s.opacity;
-                        }
-                        const T dL_drho = T(-0.5) * p.G * dL_dG;
-                        if (p.use3d) {
-                            const T dL_du = dL_drho * T(2) * p.u + dL_dz * s.m[6];
-                            const T dL_dv = dL_drho * T(2) * p.v + dL_dz * s.m[7];
-                            g_M[6] += dL_dz * p.u;
-                            g_M[7] += dL_dz * p.v;
-                            g_M[8] += dL_dz;
-                            const T g0 = dL_du / p.c2;
-                            const T g1 = dL_dv / p.c2;
-                            const T g2 = -(dL_du * p.u + dL_dv * p.v) / p.c2;
-                            // c = hu x hv: dL/dhu = hv x g, dL/dhv = g x hu.
-                            const T dhu0 = p.hv[1] * g2 - p.hv[2] * g1;
-                            const T dhu1 = p.hv[2] * g0 - p.hv[0] * g2;
-                            const T dhu2 = p.hv[0] * g1 - p.hv[1] * g0;
-                            const T dhv0 = g1 * p.hu[2] - g2 * p.hu[1];
-                            const T dhv1 = g2 * p.hu[0] - g0 * p.hu[2];
-                            const T dhv2 = g0 * p.hu[1] - g1 * p.hu[0];
-                            g_M[0] -= dhu0;
-                            g_M[1] -= dhu1;
-                            g_M[2] -= dhu2;
-                            g_M[3] -= dhv0;
-                            g_M[4] -= dhv1;
-                            g_M[5] -= dhv2;
-                            g_M[6] += fx * dhu0 + fy * dhv0;
-                            g_M[7] += fx * dhu1 + fy * dhv1;
-                            g_M[8] += fx * dhu2 + fy * dhv2;
-                        } else {
-                            g_mu[0] += dL_drho * inv_sq * T(2) * (s.mx - fx);
-                            g_mu[1] += dL_drho * inv_sq * T(2) * (s.my - fy);
-                            g_M[8] += dL_dz;
-                        }
+                    for (int64_t base = a / kLanes * kLanes; base <= b; base += kLanes) {
+                        eval_row(s, y, px0 + base, inv_sq, near, row);
+                        backward_row(s, row, static_cast<int32_t>(a - base), static_cast<int32_t>(b - base),
+                                     row_li + base, px0 + base, y, e, color, C, plane, alpha_min, alpha_max, inv_sq,
+                                     st, rb, grad.data());
                     }
                 }
                 std::copy(grad.begin(), grad.end(), slots + static_cast<int64_t>(e) * slot_size);
@@ -774,22 +895,24 @@ void backward_impl(
     }
 }
 
-std::vector<torch::Tensor> backward(
-    torch::Tensor means2d,
-    torch::Tensor transforms,
-    torch::Tensor opacities,
-    torch::Tensor channels,
-    torch::Tensor rects,
-    torch::Tensor order,
-    torch::Tensor offsets,
-    torch::Tensor isect,
-    torch::Tensor state,
-    torch::Tensor index,
-    torch::Tensor g_image,
-    torch::Tensor g_alpha,
-    torch::Tensor g_depth_sum,
-    torch::Tensor g_median,
-    torch::Tensor g_distortion,
+}  // namespace
+
+std::vector<at::Tensor> composite_backward(
+    at::Tensor means2d,
+    at::Tensor transforms,
+    at::Tensor opacities,
+    at::Tensor channels,
+    at::Tensor rects,
+    at::Tensor order,
+    at::Tensor offsets,
+    at::Tensor isect,
+    at::Tensor state,
+    at::Tensor index,
+    at::Tensor g_image,
+    at::Tensor g_alpha,
+    at::Tensor g_depth_sum,
+    at::Tensor g_median,
+    at::Tensor g_distortion,
     int64_t width,
     int64_t height,
     int64_t tile_size,
@@ -815,10 +938,10 @@ std::vector<torch::Tensor> backward(
     g_median = g_median.contiguous();
     g_distortion = g_distortion.contiguous();
     auto slots = allocate({n_isect, slot_size}, opts, poison);
-    auto d_means2d = torch::zeros({n, 2}, opts);
-    auto d_transforms = torch::zeros({n, 3, 3}, opts);
-    auto d_opacities = torch::zeros({n}, opts);
-    auto d_channels = torch::zeros({n, C}, opts);
+    auto d_means2d = at::zeros({n, 2}, opts);
+    auto d_transforms = at::zeros({n, 3, 3}, opts);
+    auto d_opacities = at::zeros({n}, opts);
+    auto d_channels = at::zeros({n, C}, opts);
 
     AT_DISPATCH_FLOATING_TYPES(means2d.scalar_type(), "g4splat_raster_backward", [&] {
         const auto surfels = pack_surfels<scalar_t>(order, means2d, transforms, opacities, rects, k);
@@ -852,14 +975,4 @@ std::vector<torch::Tensor> backward(
     return {d_means2d, d_transforms, d_opacities, d_channels};
 }
 
-}  // namespace
-
-PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
-    m.doc() = "g4splat: native CPU compositing of 2D Gaussian surfels (see semantics.md)";
-    m.def("bin_surfels", &bin_surfels, "depth order of visible surfels and per-tile lists");
-    m.def("forward", &forward, "composite surfels front to back");
-    m.def("backward", &backward, "analytic backward of forward");
-    m.def("project_forward", &project_forward, "per-surfel projection and coverage boxes");
-    m.def("project_backward", &project_backward, "analytic backward of project_forward");
-    m.def("max_threads", []() { return omp_get_max_threads(); }, "OpenMP threads available");
-}
+int max_threads() { return omp_get_max_threads(); }
