@@ -129,11 +129,17 @@ class Camera:
         return replace(self, world_to_camera=np.asarray(world_to_camera, dtype=np.float64))
 
     def resized(self, width: int, height: int) -> Camera:
-        """The same camera for an image resampled to `width` x `height`."""
+        """The same camera for an image resampled to `width` x `height`.
+
+        Pixel centres sit at integer coordinates, so a point at pixel u maps to
+        (u + 0.5) * s - 0.5: the principal point shifts by half a pixel of the scale change.
+        """
         sx, sy = width / self.width, height / self.height
         K = self.K.copy()
         K[0, :] *= sx
         K[1, :] *= sy
+        K[0, 2] = (self.K[0, 2] + 0.5) * sx - 0.5
+        K[1, 2] = (self.K[1, 2] + 0.5) * sy - 0.5
         return replace(self, K=K, width=int(width), height=int(height))
 
     def project(self, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -118,8 +118,6 @@ def test_bad_inputs_exit_with_one_line(scene, tmp_path, capsys):
 
     code, err = run_and_capture(capsys, "--input", str(scene), "--out", str(tmp_path / "o3"), "--method", "nerf")
     assert_one_line_error(code, err, "unknown method", "2dgs")
-    code, err = run_and_capture(capsys, "--input", str(scene), "--out", str(tmp_path / "o4"), "--method", "g4splat")
-    assert_one_line_error(code, err, "not available yet", "2dgs")
 
     code, err = run_and_capture(
         capsys, "--input", str(scene), "--out", str(tmp_path / "o5"), "--set", "poses.min_points=1000000"

@@ -7,6 +7,7 @@ from fixtures import box_room
 from g4splat_shared.enums import InpainterBackend, Method, Preset, StageStatus
 
 from g4splat.errors import UserError
+from g4splat.generative.config import CameraSource, MaskSource
 from g4splat.pipeline.context import JobCanceled
 from g4splat.pipeline.manifest import Manifest
 from g4splat.pipeline.methods import available_methods, default_method, stages_for
@@ -61,20 +62,48 @@ def test_cancel_during_training_then_resume(scene, tmp_path):
 
 def test_methods_registry():
     available = available_methods()
-    assert {Method.TWO_DGS, Method.MATCHA, Method.PM} <= set(available)
-    assert default_method() is available[0], "the default is the most complete method that exists"
+    assert set(available) == set(Method), "every method runs end to end"
+    assert default_method() is Method.G4SPLAT is available[0], "the default is the most complete method"
     assert available.index(Method.PM) < available.index(Method.MATCHA) < available.index(Method.TWO_DGS)
     names = [s.name for s in stages_for("2dgs")]
     assert names == ["ingest", "poses", "points", "train", "render_test", "mesh", "export", "eval"]
-    with pytest.raises(UserError, match="not available yet"):
-        stages_for(Method.G4SPLAT)
+    pm = [s.name for s in stages_for(Method.PM)]
+    matcha = [s.name for s in stages_for(Method.MATCHA)]
+    for method, base in ((Method.GP, matcha), (Method.PM_GP, pm), (Method.G4SPLAT, pm)):
+        names = [s.name for s in stages_for(method)]
+        at = names.index("train") + 1
+        assert names[at : at + 3] == ["loop1", "loop2", "loop3"], "loops follow train, before render_test"
+        assert names[at + 3] == "render_test"
+        assert [n for n in names if not n.startswith("loop")] == base
+    assert [s.name for s in stages_for(Method.G4SPLAT, loops=1)].count("loop1") == 1
+    assert not any(s.name.startswith("loop") for s in stages_for(Method.G4SPLAT, loops=0))
     with pytest.raises(UserError, match="unknown method"):
         stages_for("nope")
 
 
+def test_methods_set_their_generative_variant():
+    gp = job_config(Preset.TEST, method=Method.GP).generative
+    pm_gp = job_config(Preset.TEST, method=Method.PM_GP).generative
+    full = job_config(Preset.TEST, method=Method.G4SPLAT).generative
+    assert gp == pm_gp
+    assert (gp.mask_source, gp.camera_source, gp.colour_consistency) == (
+        MaskSource.ALPHA, CameraSource.ELLIPSE, False,
+    )  # fmt: skip
+    assert (full.mask_source, full.camera_source, full.colour_consistency) == (
+        MaskSource.VISIBILITY, CameraSource.PLANES_AND_ELLIPSE, True,
+    )  # fmt: skip
+    # The caller's overrides win over the method's; the preset's settings stay.
+    mine = job_config(Preset.TEST, method=Method.GP, overrides={"generative": {"mask_source": "visibility"}})
+    assert mine.generative.mask_source is MaskSource.VISIBILITY and mine.generative.camera_source is CameraSource.ELLIPSE
+    assert mine.generative.grid_resolution == job_config(Preset.TEST).generative.grid_resolution == 24
+
+
 def test_job_config_applies_views_and_overrides():
-    config = job_config(Preset.TEST, views=3, overrides={"device": "cpu", "mesh": {"resolution": 64}})
+    overrides = {"device": "cpu", "mesh": {"resolution": 64}, "poses": {"min_points": 10}}
+    config = job_config(Preset.TEST, views=3, overrides=overrides)
     assert config.poses.views == 3 and config.mesh.resolution == 64 and config.device == "cpu"
+    assert config.poses.min_points == 10
+    assert overrides["poses"] == {"min_points": 10}, "the caller's overrides are not changed"
     assert job_config(Preset.PAPER).mesh.resolution == 1024
     with pytest.raises(UserError, match="invalid configuration"):
         job_config(Preset.TEST, overrides={"mesh": {"resolution": -1}})

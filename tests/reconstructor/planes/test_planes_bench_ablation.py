@@ -28,8 +28,8 @@ def test_plane_count(tmp_path):
 
 def test_table_has_a_row_per_method_and_dashes_for_missing_figures():
     table = format_table(
-        [("2DGS (no prior)", {"reference.chamfer_cm": 14.6, "psnr_db": 17.0, "planes": None}),
-         ("PM", {"reference.chamfer_cm": 8.7, "psnr_db": 18.25, "planes": 23.0})]
+        [("2DGS (no prior)", {"samples.chamfer_cm": 14.6, "psnr_db": 17.0, "planes": None}),
+         ("PM", {"samples.chamfer_cm": 8.7, "psnr_db": 18.25, "planes": 23.0})]
     )  # fmt: skip
     lines = table.splitlines()
     assert lines[0].split()[:3] == ["method", "CD", "cm"] and len(lines) == 4

@@ -119,3 +119,19 @@ def test_overlapping_instances_larger_wins_and_small_intersections_drop():
         np.arange(H * W).reshape(H, W) // (H * W // 8), big[None], min_pixels=1, max_planes=3
     )
     assert set(np.unique(capped).tolist()) == {NO_PLANE, 0, 1, 2}
+
+
+def test_smoothing_keeps_a_rippled_wall_one_plane():
+    """Stereo charts copy texture into depth: normals of one wall ripple by +-25 degrees in a
+    diagonal stripe pattern. Smoothed, the wall is one plane; raw, k-means splits it."""
+    rng = np.random.default_rng()
+    rows, cols = np.mgrid[0:H, 0:W]
+    phase = rng.uniform(0, 2 * np.pi)
+    tilt = np.radians(25.0) * np.sin(2 * np.pi * (rows + cols) / 9.0 + phase)
+    normals = np.stack([np.sin(tilt), np.zeros_like(tilt), -np.cos(tilt)], axis=-1)
+    instances = np.ones((1, H, W), bool)
+    smoothed = plane_masks(normals, instances, CONFIG, seed=int(rng.integers(1 << 30)))
+    raw = plane_masks(normals, instances, CONFIG.model_copy(update={"normal_smoothing": 0.0}), seed=0)
+    assert smoothed.count == 1 and (smoothed.labels == 0).mean() > 0.9
+    assert raw.count != 1 or (raw.labels == 0).mean() < 0.6
+    assert np.allclose(smoothed.normals[0], [0.0, 0.0, -1.0], atol=0.05)

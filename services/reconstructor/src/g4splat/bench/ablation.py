@@ -22,7 +22,10 @@ from g4splat.bench._output import emit
 from g4splat.bench.recon import DEFAULT_SCENES, ensure_scene, mean_of, parse_scenes, scene_result
 from g4splat.errors import UserError
 
-DEFAULT_METHODS = "2dgs,matcha,pm"
+DEFAULT_METHODS = "matcha,gp,pm,pm_gp,g4splat"
+"""The paper's five ablation rows (Table 3): none, GP, PM, PM + GP, PM + GP + PP."""
+DEFAULT_INPAINTER = InpainterBackend.OPENCV
+"""The inpainting rows' backend unless --inpainter says otherwise: weight-free, runs anywhere."""
 
 ROW_LABELS = {
     Method.TWO_DGS: "2DGS (no prior)",
@@ -35,13 +38,16 @@ ROW_LABELS = {
 """Row names of the paper's ablation table; MAtCha is its row without any G4Splat component."""
 
 TABLE_COLUMNS = (
-    ("CD cm", "reference.chamfer_cm", 2),
-    ("F-score", "reference.fscore_pct", 1),
-    ("NC", "reference.normal_consistency", 3),
+    # The area-uniform samples protocol: the reference protocol measures on mesh vertices,
+    # and the procedural rooms' ground truth is a few large triangles (box corners only).
+    ("CD cm", "samples.chamfer_cm", 2),
+    ("F-score", "samples.fscore_pct", 1),
+    ("NC", "samples.normal_consistency", 3),
     ("PSNR", "psnr_db", 2),
     ("SSIM", "ssim", 3),
     ("AbsRel", "depth_abs_rel", 3),
     ("planes", "planes", 0),
+    ("views+", "generated_views", 0),
     ("time s", "total_seconds", 0),
 )
 
@@ -54,7 +60,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--views", type=int, help="training views (default: the scene's split.json, 5)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the reconstructions (default 0)")
     parser.add_argument(
-        "--inpainter", choices=[b.value for b in InpainterBackend], help="backend of the methods that inpaint"
+        "--inpainter",
+        choices=[b.value for b in InpainterBackend],
+        default=DEFAULT_INPAINTER.value,
+        help=f"backend of the methods that inpaint (default {DEFAULT_INPAINTER.value})",
     )
     parser.add_argument(
         "--work",
@@ -87,6 +96,13 @@ def plane_count(out_dir: Path) -> int | None:
     return len(json.loads(path.read_text())["planes"])
 
 
+def generated_view_count(out_dir: Path) -> int:
+    """Views the generative loops of the run in `out_dir` inpainted and trained on."""
+    from g4splat.generative.files import generated_views
+
+    return len(generated_views(out_dir))
+
+
 def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
     """A fixed-width table: one row per method (its means), the columns of TABLE_COLUMNS."""
     header = f"{'method':<18}" + "".join(f"{name:>10}" for name, _, _ in TABLE_COLUMNS)
@@ -110,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     for method in methods:
         stages_for(method)  # refuse a method that is not available before running anything
     preset = Preset(args.preset)
-    inpainter = InpainterBackend(args.inpainter) if args.inpainter else None
+    inpainter = InpainterBackend(args.inpainter)
     by_method: dict[str, Any] = {}
     for method in methods:
         results = []
@@ -121,7 +137,9 @@ def run(args: argparse.Namespace) -> int:
             scene = ensure_scene(args.work / "scenes" / f"{kind}-{seed}", kind, seed)
             scene_seconds = time.perf_counter() - start
             views = f"-v{args.views}" if args.views else ""
-            out = args.work / "runs" / f"{kind}-{seed}-{method.value}-{preset.value}{views}-s{args.seed}"
+            # Runs with another inpainter are other runs: the loops keep their completions.
+            backend = f"-{inpainter.value}" if method in INPAINTING_METHODS else ""
+            out = args.work / "runs" / f"{kind}-{seed}-{method.value}{backend}-{preset.value}{views}-s{args.seed}"
             manifest = run_reconstruction(
                 scene,
                 out,
@@ -134,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
             )
             result = {"scene": label, "out": str(out), "scene_seconds": scene_seconds, **scene_result(out, manifest)}
             result["planes"] = plane_count(out)
+            result["generated_views"] = generated_view_count(out) if method in INPAINTING_METHODS else None
             results.append(result)
         mean = mean_of([{k: v for k, v in r.items() if k not in ("scene", "out")} for r in results])
         by_method[method.value] = {"label": ROW_LABELS[method], "mean": mean, "scenes": results}

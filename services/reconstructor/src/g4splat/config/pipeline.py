@@ -7,6 +7,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from g4splat.charts.config import ChartsConfig
 from g4splat.depth_init.config import DepthInitConfig
 from g4splat.eval.config import EvalConfig
+from g4splat.generative.config import GenerativeConfig
 from g4splat.ingest.config import IngestConfig
 from g4splat.mesh.config import MeshConfig
 from g4splat.planes.config import PlanesConfig
@@ -55,4 +56,8 @@ class PipelineConfig(BaseModel):
     train: TrainConfig = Field(
         default_factory=TrainConfig,
         description="2DGS surfel training with the 2DGS, MAtCha and G4Splat losses (train stage).",
+    )
+    generative: GenerativeConfig = Field(
+        default_factory=GenerativeConfig,
+        description="The generative loop: visibility grid, novel cameras, inpainting and retraining (loop stages).",
     )

@@ -16,6 +16,11 @@ _TRAIN_CPU: dict[str, Any] = {
     # Per-iteration cost grows about 1.3x from 30k to 100k surfels at 320x240; the cap keeps
     # a densified model within the budget.
     "max_surfels": 150_000,
+    # Seeding 30k surfels from the plane-aware depth of the living room (pm, 5 views, seed 1;
+    # planes' normal smoothing on) gave F-score 13.9 vs 9.0 % but Chamfer 83 vs 75 cm and 3x
+    # the training time: the weight-free charts are wrong where they were interpolated, and
+    # the surfels start there.
+    "dense_init_points": 0,
     "sh_increase_interval": 300,
     "densify_from": 150,
     "densify_until": 1000,
@@ -32,6 +37,7 @@ _TRAIN_TEST: dict[str, Any] = {
     "iterations": 30,
     "downscale": 8.0,
     "max_surfels": 20_000,
+    "dense_init_points": 2_000,
     "history_interval": 5,
     "sh_increase_interval": 10,
     "densify_from": 5,
@@ -71,21 +77,57 @@ _DEPTH_INIT_TEST: dict[str, Any] = {"mvs": {"resolution": 96, "num_planes": 32}}
 _CHARTS_CPU: dict[str, Any] = {"resolution": 128, "iterations": 300}
 _CHARTS_TEST: dict[str, Any] = {"resolution": 32, "iterations": 10, "history_interval": 5}
 
+# Generative loop. cpu: a 96-voxel grid and four 256 px views per loop, 600 iterations of
+# training per loop (minutes on two cores; the paper: 256 voxels, ten 512 px views, 7000).
+# test: three loops of two 64 px views and ten iterations; tens of training iterations leave
+# the surfels translucent (alpha about 0.01 to 0.05), so a pixel counts as seen from the mesh
+# test preset's alpha 0.01 and any unseen share qualifies a view.
+_GENERATIVE_CPU: dict[str, Any] = {
+    "grid_resolution": 96,
+    "width": 256,
+    "height": 256,
+    "views_per_loop": 4,
+    "loop_iterations": 600,
+}
+_GENERATIVE_TEST: dict[str, Any] = {
+    "loops": 3,
+    "grid_resolution": 24,
+    "width": 64,
+    "height": 64,
+    "views_per_loop": 2,
+    "loop_iterations": 10,
+    "ellipse_views": 8,
+    "max_planes": 3,
+    "position_candidates": 256,
+    "alpha_threshold": 0.01,
+    "min_invisible": 0.0,
+    "max_invisible": 1.0,
+    "max_covisibility": 1.0,
+}
+
 PRESETS: dict[Preset, dict[str, Any]] = {
     # The paper preset is the GPU budget: gsplat rasterizes there (cpu/test keep the native CPU one).
     Preset.PAPER: {"raster": {"backend": "gsplat"}},
-    Preset.CPU: {"depth_init": _DEPTH_INIT_CPU, "charts": _CHARTS_CPU, "train": _TRAIN_CPU, "mesh": _MESH_CPU, "ingest": _INGEST_CPU},
-    Preset.TEST: {"depth_init": _DEPTH_INIT_TEST, "charts": _CHARTS_TEST, "eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST, "mesh": _MESH_TEST, "poses": _POSES_TEST, "ingest": _INGEST_TEST, "planes": _PLANES_TEST},
+    Preset.CPU: {"depth_init": _DEPTH_INIT_CPU, "charts": _CHARTS_CPU, "train": _TRAIN_CPU, "mesh": _MESH_CPU, "ingest": _INGEST_CPU, "generative": _GENERATIVE_CPU},
+    Preset.TEST: {"depth_init": _DEPTH_INIT_TEST, "charts": _CHARTS_TEST, "eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST, "mesh": _MESH_TEST, "poses": _POSES_TEST, "ingest": _INGEST_TEST, "planes": _PLANES_TEST, "generative": _GENERATIVE_TEST},
 }
 
 
 def _merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
     out = dict(base)
     for key, value in override.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
+        if isinstance(value, dict):
+            out[key] = _merge(out[key] if isinstance(out.get(key), dict) else {}, value)
         else:
             out[key] = value
+    return out
+
+
+def merge_overrides(*layers: dict[str, Any] | None) -> dict[str, Any]:
+    """Nested {section: {field: value}} layers merged in order, later ones winning per field."""
+    out: dict[str, Any] = {}
+    for layer in layers:
+        out = _merge(out, layer or {})
     return out
 
 

@@ -101,7 +101,10 @@ def nearest_neighbours(query: np.ndarray, reference: np.ndarray) -> NearestNeigh
     """
     query = _as_points(query, "query")
     reference = _as_points(reference, "reference")
-    distance, index = cKDTree(reference).query(query, k=1, workers=-1)
+    # Sliding-midpoint splits (not median ones): with median splits, queries far from every
+    # reference point (the unreconstructed parts of a room) took 2 ms each, minutes per metric.
+    tree = cKDTree(reference, balanced_tree=False, compact_nodes=False)
+    distance, index = tree.query(query, k=1, workers=-1)
     return NearestNeighbours(distance=distance, index=index.astype(np.int64))
 
 

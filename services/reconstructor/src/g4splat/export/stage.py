@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from g4splat.export.cameras import write_cameras
+from g4splat.export.cameras import GeneratedFrame, write_cameras
+from g4splat.generative.files import generated_views
 from g4splat.export.splats import FLAT_SCALE_EPS, splats_from_model, write_2dgs_ply, write_3dgs_ply
 from g4splat.pipeline.context import JobContext
 from g4splat.poses.points_file import read_points
@@ -16,9 +17,9 @@ class ExportStage:
 
     def run(self, ctx: JobContext) -> dict[str, Any]:
         from g4splat.train.checkpoint import load_checkpoint
-        from g4splat.train.stage import CHECKPOINT_FILE
+        from g4splat.train.stage import current_surfels_path
 
-        model, _ = load_checkpoint(ctx.out_dir / CHECKPOINT_FILE)
+        model, _ = load_checkpoint(current_surfels_path(ctx.out_dir))
         splats = splats_from_model(model)
         ctx.report(0.0, "splats.ply")
         write_2dgs_ply(ctx.out_dir / "splats.ply", splats)
@@ -26,5 +27,11 @@ class ExportStage:
         write_3dgs_ply(ctx.out_dir / "splats_3dgs.ply", splats)
         ctx.report(0.8, "cameras/")
         views = PosedViews.load(ctx.out_dir)
-        write_cameras(ctx.out_dir / "cameras", views.train_cameras(), read_points(ctx.out_dir))
-        return {"surfels": splats.count, "cameras": len(views.train), "flat_scale_eps": FLAT_SCALE_EPS}
+        generated = [GeneratedFrame(camera, path) for camera, path in generated_views(ctx.out_dir)]
+        write_cameras(ctx.out_dir / "cameras", views.train_cameras(), read_points(ctx.out_dir), generated)
+        return {
+            "surfels": splats.count,
+            "cameras": len(views.train),
+            "generated_cameras": len(generated),
+            "flat_scale_eps": FLAT_SCALE_EPS,
+        }

@@ -25,12 +25,12 @@ class MeshStage:
 
     def run(self, ctx: JobContext) -> dict[str, Any]:
         from g4splat.train.checkpoint import load_checkpoint
-        from g4splat.train.stage import CHECKPOINT_FILE
+        from g4splat.train.stage import current_surfels_path
         from g4splat.train.trainer import resolve_raster
 
         config = ctx.config.mesh
         train = ctx.config.train
-        model, _ = load_checkpoint(ctx.out_dir / CHECKPOINT_FILE)
+        model, _ = load_checkpoint(current_surfels_path(ctx.out_dir))
         raster, notes = resolve_raster(ctx.config.raster)
         for text in notes:
             ctx.note(text)

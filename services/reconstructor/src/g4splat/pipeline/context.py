@@ -7,9 +7,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
-from g4splat_shared.enums import Method, Preset
+from g4splat_shared.enums import InpainterBackend, Method, Preset
 
 from g4splat.config import PipelineConfig
+
+
+DEFAULT_INPAINTER = InpainterBackend.OPENCV
+"""The inpainter of a job that names none: weight-free, as the inpaint workers' default."""
 
 
 class JobCanceled(Exception):
@@ -50,6 +54,7 @@ class JobContext:
         out_dir: the output folder; each stage writes under it.
         config: the resolved configuration.
         method, preset, seed: as in the manifest.
+        inpainter: the backend that completes novel views (methods with the generative loop).
         progress: where `report` sends progress.
         is_canceled: polled by `check`; the service makes it read the job record and the lease.
         notes: fallbacks and warnings, copied into the manifest.
@@ -61,6 +66,7 @@ class JobContext:
     method: Method
     preset: Preset
     seed: int
+    inpainter: InpainterBackend = DEFAULT_INPAINTER
     progress: ProgressSink = field(default_factory=SilentProgress)
     is_canceled: Callable[[], bool] = _never_canceled
     notes: list[str] = field(default_factory=list)

@@ -1,16 +1,18 @@
-"""Which stages each method runs.
+"""Which stages each method runs, and the config changes a method makes.
 
-A method is listed here only once all of its stages exist; the CLI and the service offer
-exactly the methods of `METHOD_STAGES` and reject the others with a message that says so.
+Every `Method` has its stages here; the CLI and the service offer exactly these.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 from g4splat_shared.enums import Method
 
 from g4splat.errors import UserError
+from g4splat.generative.config import CameraSource, GenerativeConfig, MaskSource
 from g4splat.pipeline.stage import Stage
 
 
@@ -58,14 +60,73 @@ def _pm_stages() -> list[Stage]:
     return [*stages[:at], PlanesStage(), *stages[at:]]
 
 
-METHOD_STAGES: dict[Method, Callable[[], list[Stage]]] = {
-    Method.TWO_DGS: _two_dgs_stages,
-    Method.MATCHA: _matcha_stages,
-    Method.PM: _pm_stages,
+def _with_loops(stages: list[Stage], loops: int) -> list[Stage]:
+    """`stages` with one generative loop stage per loop after `train`, before `render_test`."""
+    from g4splat.generative.loop_stage import GenerativeLoopStage
+    from g4splat.train.stage import TrainStage
+
+    at = next(i for i, s in enumerate(stages) if isinstance(s, TrainStage)) + 1
+    return [*stages[:at], *(GenerativeLoopStage(k) for k in range(1, loops + 1)), *stages[at:]]
+
+
+def _gp_stages(loops: int) -> list[Stage]:
+    """MAtCha plus the generative loop (the paper's "GP" row)."""
+    return _with_loops(_matcha_stages(), loops)
+
+
+def _pm_gp_stages(loops: int) -> list[Stage]:
+    """Plane modelling plus the generative loop ("PM + GP" and, with plane-aware cameras,
+    visibility masks and colour consistency, G4Splat itself: "PM + GP + PP")."""
+    return _with_loops(_pm_stages(), loops)
+
+
+METHOD_STAGES: dict[Method, Callable[[int], list[Stage]]] = {
+    Method.TWO_DGS: lambda loops: _two_dgs_stages(),
+    Method.MATCHA: lambda loops: _matcha_stages(),
+    Method.PM: lambda loops: _pm_stages(),
+    Method.GP: _gp_stages,
+    Method.PM_GP: _pm_gp_stages,
+    Method.G4SPLAT: _pm_gp_stages,
 }
+"""Every method's stages for a number of generative loops (ignored by the methods without)."""
 
 # The methods with the generative loop (the paper's GP rows): they take an inpainter.
 INPAINTING_METHODS = frozenset({Method.GP, Method.PM_GP, Method.G4SPLAT})
+
+
+@dataclass(frozen=True)
+class GenerativeVariant:
+    """How a generative method's loop differs from G4Splat's: the ablation rows without plane
+    priors mask by alpha alone, take the elliptical cameras only and keep the inpainted colours."""
+
+    mask_source: MaskSource
+    camera_source: CameraSource
+    colour_consistency: bool
+
+    def overrides(self) -> dict[str, Any]:
+        """The `generative` section changes, as `resolve_config` overrides."""
+        return {
+            "generative": {
+                "mask_source": self.mask_source.value,
+                "camera_source": self.camera_source.value,
+                "colour_consistency": self.colour_consistency,
+            }
+        }
+
+
+_ALPHA_ONLY = GenerativeVariant(MaskSource.ALPHA, CameraSource.ELLIPSE, colour_consistency=False)
+GENERATIVE_VARIANTS: dict[Method, GenerativeVariant] = {
+    Method.GP: _ALPHA_ONLY,
+    Method.PM_GP: _ALPHA_ONLY,
+    Method.G4SPLAT: GenerativeVariant(MaskSource.VISIBILITY, CameraSource.PLANES_AND_ELLIPSE, colour_consistency=True),
+}
+
+
+def method_overrides(method: Method | str) -> dict[str, Any]:
+    """Config changes the method makes (applied after the preset, before the caller's)."""
+    variant = GENERATIVE_VARIANTS.get(Method(method))
+    return variant.overrides() if variant is not None else {}
+
 
 # Most complete first: the default method is the first of these that exists.
 _PREFERENCE = (Method.G4SPLAT, Method.PM_GP, Method.GP, Method.PM, Method.MATCHA, Method.TWO_DGS)
@@ -80,25 +141,31 @@ def default_method() -> Method:
     return available_methods()[0]
 
 
-def stages_for(method: Method | str) -> list[Stage]:
+def stages_for(method: Method | str, *, loops: int | None = None) -> list[Stage]:
     """The stages of `method`, in order.
 
+    Args:
+        loops: generative loops of the methods that have them (default: `GenerativeConfig`'s).
     Raises:
-        UserError: the method does not exist, or its stages have not landed yet.
+        UserError: the method does not exist.
+    """
+    method = parse_method(method)
+    return METHOD_STAGES[method](GenerativeConfig().loops if loops is None else loops)
+
+
+def parse_method(method: Method | str) -> Method:
+    """`method` as a `Method`.
+
+    Raises:
+        UserError: no such method.
     """
     try:
-        method = Method(method)
+        return Method(method)
     except ValueError:
         raise UserError(
             f"unknown method {method!r}; choose one of: {_names(available_methods())}",
             code="unknown_method",
         ) from None
-    if method not in METHOD_STAGES:
-        raise UserError(
-            f"method {method.value!r} is not available yet; available: {_names(available_methods())}",
-            code="method_unavailable",
-        )
-    return METHOD_STAGES[method]()
 
 
 def _names(methods: list[Method]) -> str:

@@ -10,10 +10,11 @@ from g4splat_shared.enums import InpainterBackend, Method, Preset
 
 from g4splat.config import resolve_config
 from g4splat.config.pipeline import PipelineConfig
+from g4splat.config.presets import merge_overrides
 from g4splat.errors import UserError
-from g4splat.pipeline.context import JobContext, ProgressSink, SilentProgress
+from g4splat.pipeline.context import DEFAULT_INPAINTER, JobContext, ProgressSink, SilentProgress
 from g4splat.pipeline.manifest import Manifest
-from g4splat.pipeline.methods import INPAINTING_METHODS, stages_for
+from g4splat.pipeline.methods import INPAINTING_METHODS, method_overrides, parse_method, stages_for
 from g4splat.pipeline.runner import run_stages
 
 
@@ -27,15 +28,17 @@ def default_device() -> str:
 def job_config(
     preset: Preset,
     *,
+    method: Method | None = None,
     views: int | None = None,
     overrides: dict[str, Any] | None = None,
 ) -> PipelineConfig:
-    """The resolved config of a job: paper defaults, preset, then `overrides`.
+    """The resolved config of a job: paper defaults, preset, the method's changes
+    (`methods.method_overrides`), then `overrides`.
 
     `device` becomes 'cuda' when a GPU is present unless `overrides` names it; `views` sets
     `poses.views`.
     """
-    merged = {k: (dict(v) if isinstance(v, dict) else v) for k, v in (overrides or {}).items()}
+    merged = merge_overrides(method_overrides(method) if method is not None else {}, overrides)
     merged.setdefault("device", default_device())
     if views is not None:
         merged.setdefault("poses", {})["views"] = views
@@ -71,7 +74,8 @@ def run_reconstruction(
         preset: the compute budget.
         seed: seeds every random stage.
         views: number of training views (`split-N.json` when the scene has one, else N spread views).
-        inpainter: the generative backend, for methods that inpaint (ignored, with a note, otherwise).
+        inpainter: the generative backend, for methods that inpaint (ignored, with a note,
+            otherwise); default `DEFAULT_INPAINTER`.
         progress: receives stage starts, fractions and ends.
         is_canceled: polled inside long loops; when it returns True the job stops.
         overrides: nested {section: {field: value}} applied after the preset.
@@ -87,15 +91,17 @@ def run_reconstruction(
         raise UserError(f"input not found: {input_path}", code="input_missing")
     if views is not None and views < 1:
         raise UserError(f"--views must be at least 1, got {views}", code="bad_views")
-    stages = stages_for(method)
-    config = job_config(Preset(preset), views=views, overrides=overrides)
+    method = parse_method(method)
+    config = job_config(Preset(preset), method=method, views=views, overrides=overrides)
+    stages = stages_for(method, loops=config.generative.loops)
     ctx = JobContext(
         scene_dir=input_path.resolve(),
         out_dir=Path(out_dir).resolve(),
         config=config,
-        method=Method(method),
+        method=method,
         preset=Preset(preset),
         seed=seed,
+        inpainter=InpainterBackend(inpainter) if inpainter is not None else DEFAULT_INPAINTER,
         progress=progress or SilentProgress(),
         is_canceled=is_canceled or (lambda: False),
     )

@@ -52,6 +52,14 @@ class NormalClusterConfig(BaseModel):
         description="The k-means is fitted on at most this many valid pixels (seeded sample); every "
         "pixel is then assigned to its nearest centre.",
     )
+    normal_smoothing: float = Field(
+        8.0,
+        ge=0.0,
+        description="Standard deviation, in pixels at reference_side (scaled with the longer side), of the Gaussian that smooths "
+        "the normal map before clustering (0: none). Ours, not the paper's: the paper's normals "
+        "come from a learned estimator; normals of stereo-based charts carry texture-copy ripples "
+        "that split one wall into many clusters.",
+    )
     median_blur: int = Field(
         3,
         ge=1,

@@ -138,17 +138,42 @@ def clean_components(mask: np.ndarray, config: NormalClusterConfig, min_pixels: 
     return [components == i for i in keep]
 
 
+def smooth_normals(normals: np.ndarray, valid: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian-smoothed unit normals over the valid pixels (normalised convolution).
+
+    Args:
+        normals: [H, W, 3] unit normals; values outside `valid` are ignored.
+        valid: [H, W] bool.
+        sigma: standard deviation in pixels; 0 returns the normals unchanged.
+    Returns:
+        [H, W, 3] unit normals where `valid`, NaN elsewhere.
+    """
+    if sigma <= 0:
+        return normals
+    from scipy.ndimage import gaussian_filter
+
+    weights = valid.astype(np.float64)
+    summed = np.stack(
+        [gaussian_filter(np.where(valid, normals[..., i], 0.0), sigma) for i in range(3)], axis=-1
+    )
+    out = summed / np.maximum(np.linalg.norm(summed, axis=-1, keepdims=True), 1e-12)
+    out[~valid | (gaussian_filter(weights, sigma) <= 0)] = np.nan
+    return out
+
+
 def normal_components(
     normals: np.ndarray, valid: np.ndarray, config: NormalClusterConfig, *, seed: int
 ) -> np.ndarray:
-    """Every cleaned component of every kept normal cluster, as one label map.
+    """Every cleaned component of every kept normal cluster, as one label map; the normals are
+    smoothed first (`config.normal_smoothing`, scaled by the longer side / reference_side).
 
     Returns:
         [H, W] int32: 0..K-1 the component of each pixel, NO_PLANE elsewhere.
     """
     h, w = valid.shape
     min_pixels = min_plane_pixels(h, w, config)
-    clusters, _ = cluster_normals(normals, valid, config, seed=seed)
+    sigma = config.normal_smoothing * max(h, w) / config.reference_side
+    clusters, _ = cluster_normals(smooth_normals(normals, valid, sigma), valid, config, seed=seed)
     out = np.full((h, w), NO_PLANE, dtype=np.int32)
     next_id = 0
     for cluster in range(int(clusters.max()) + 1):

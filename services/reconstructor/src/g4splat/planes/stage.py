@@ -9,7 +9,7 @@ and the pictures of `g4splat.planes.export`.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -20,9 +20,10 @@ from PIL import Image
 from g4splat.pipeline.context import JobContext
 from g4splat.planes import export
 from g4splat.planes.config import PlanesConfig
-from g4splat.planes.files import ViewPlaneDepth, membership_path, save_index, save_view
-from g4splat.planes.plane_depth import DepthSource
-from g4splat.planes.scene_planes import PlaneView, detect_planes, fit_scene_planes, view_plane_depth
+from g4splat.planes.files import PLANES_DIR, ViewPlaneDepth, membership_path, save_index, save_view
+from g4splat.planes.plane_depth import DepthSource, PlaneAwareDepth
+from g4splat.planes.plane_masks import PlaneMasks
+from g4splat.planes.scene_planes import PlaneView, ScenePlanes, detect_planes, fit_scene_planes, view_plane_depth
 from g4splat.planes.segmentation import make_segmenter
 from g4splat.poses.views import PosedViews
 
@@ -110,6 +111,62 @@ def load_plane_views(out_dir: Path, resolution: int) -> tuple[list[PlaneView], d
     return views, curvature
 
 
+def index_entry(view: PlaneView, masks: PlaneMasks, depth: PlaneAwareDepth) -> dict[str, Any]:
+    """A view's entry in `planes_index.json`."""
+    alignment = depth.alignment
+    return {
+        "name": view.name,
+        "local_planes": masks.count,
+        "source_fractions": {s.name.lower(): round(float((depth.source == s).mean()), 4) for s in DepthSource},
+        "initial_alignment": None if alignment is None else {"scale": alignment.scale, "shift": alignment.shift},
+    }
+
+
+def publish_plane_depth(
+    out_dir: Path,
+    views: Sequence[PlaneView],
+    masks: Mapping[str, PlaneMasks],
+    planes: ScenePlanes,
+    config: PlanesConfig,
+    curvature: Mapping[str, np.ndarray],
+) -> tuple[dict[str, PlaneAwareDepth], dict[str, ViewPlaneDepth], list[dict[str, Any]]]:
+    """Compute and save every view's plane-aware depth (`work/planes/<stem>.*.npy`).
+
+    Args:
+        curvature: view name -> [H, W] mean curvature off the planes (0 is written on them).
+    Returns:
+        (plane-aware depth, the published maps, index entries), per view in order.
+    """
+    depths, published, entries = {}, {}, []
+    for view in views:
+        depth = view_plane_depth(view, masks[view.name], planes, config)
+        depths[view.name] = depth
+        on_plane = depth.source == DepthSource.PLANE
+        view_curvature = np.where(on_plane, 0.0, curvature[view.name]).astype(np.float32)
+        labels = masks[view.name].labels
+        maps = ViewPlaneDepth(view.name, labels, depth.depth, depth.normals, view_curvature, depth.source)
+        save_view(out_dir, maps)
+        published[view.name] = maps
+        entries.append(index_entry(view, masks[view.name], depth))
+    return depths, published, entries
+
+
+def write_exports(
+    out_dir: Path,
+    views: Sequence[PlaneView],
+    masks: Mapping[str, PlaneMasks],
+    depths: Mapping[str, PlaneAwareDepth],
+    planes: ScenePlanes,
+) -> None:
+    """Overlays, the coloured plane points (PLY and preview) and `OUT/planes.json`."""
+    folder = Path(out_dir) / PLANES_DIR
+    export.write_overlays(folder, views, masks, planes)
+    cloud = export.plane_points(views, masks, depths, planes)
+    export.write_points_ply(folder / "planes_points.ply", cloud.points, cloud.colours)
+    export.write_points_preview(folder / "planes_points.png", cloud, [v.camera for v in views])
+    export.write_planes_json(out_dir, planes)
+
+
 class PlanesStage:
     name = "planes"
 
@@ -131,33 +188,10 @@ class PlanesStage:
             progress=lambda fraction, message: ctx.report(0.3 + 0.5 * fraction, message),
         )
         ctx.report(0.8, "plane-aware depth")
-        folder = ctx.stage_dir(self.name)
-        depths, entries = {}, []
-        for view in views:
-            depth = view_plane_depth(view, masks[view.name], planes, config)
-            depths[view.name] = depth
-            on_plane = depth.source == DepthSource.PLANE
-            curvature = np.where(on_plane, 0.0, chart_curvature[view.name]).astype(np.float32)
-            published = ViewPlaneDepth(
-                view.name, masks[view.name].labels, depth.depth, depth.normals, curvature, depth.source
-            )
-            save_view(ctx.out_dir, published)
-            alignment = depth.alignment
-            entries.append(
-                {
-                    "name": view.name,
-                    "local_planes": masks[view.name].count,
-                    "source_fractions": {s.name.lower(): round(float((depth.source == s).mean()), 4) for s in DepthSource},
-                    "initial_alignment": None if alignment is None else {"scale": alignment.scale, "shift": alignment.shift},
-                }
-            )
+        depths, _, entries = publish_plane_depth(ctx.out_dir, views, masks, planes, config, chart_curvature)
         planes.membership.save(membership_path(ctx.out_dir))
         ctx.report(0.9, "exports")
-        export.write_overlays(folder, views, masks, planes)
-        cloud = export.plane_points(views, masks, depths, planes)
-        export.write_points_ply(folder / "planes_points.ply", cloud.points, cloud.colours)
-        export.write_points_preview(folder / "planes_points.png", cloud, [v.camera for v in views])
-        export.write_planes_json(ctx.out_dir, planes)
+        write_exports(ctx.out_dir, views, masks, depths, planes)
         save_index(ctx.out_dir, unit_scale, entries)
         fitted = [p for p in planes.planes if p.fitted]
         return {

@@ -85,6 +85,13 @@ class TrainConfig(BaseModel):
     init_opacity: float = Field(
         0.1, gt=0.0, lt=1.0, description="Opacity of surfels created from points (3DGS/2DGS: 0.1)."
     )
+    dense_init_points: int = Field(
+        100_000,
+        ge=0,
+        description="Surfels seeded from the supervision depth maps (chart or plane-aware depth) "
+        "besides the sparse points, as MAtCha initialises from its charts; 0 seeds from the sparse "
+        "points only (2DGS). Views without supervision depth add none.",
+    )
 
     # ---- optimiser (3DGS/2DGS learning rates) -------------------------------------------
     position_lr_init: float = Field(

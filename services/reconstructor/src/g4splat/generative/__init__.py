@@ -1,0 +1,1 @@
+"""The generative loop: new views from inpainting, their depth, planes and colours."""

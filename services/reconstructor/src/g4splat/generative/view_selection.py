@@ -1,0 +1,108 @@
+"""Which candidate novel views get inpainted: enough unseen content, not too much, not redundant.
+
+A view with almost nothing unseen adds little; one that is mostly unseen leaves the inpainter
+too little context; one that mostly shows what a kept view already shows is a duplicate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from g4splat.generative.config import GenerativeConfig
+from g4splat_shared.camera import Camera
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A rendered candidate view.
+
+    Attributes:
+        camera: its camera.
+        depth: [H, W] rendered z-depth; NaN, inf or <= 0 where nothing was rendered.
+        seen: [H, W] bool visibility mask, True = seen (kept, not inpainted).
+    """
+
+    camera: Camera
+    depth: np.ndarray
+    seen: np.ndarray
+
+    def __post_init__(self) -> None:
+        shape = (self.camera.height, self.camera.width)
+        depth = np.asarray(self.depth, dtype=np.float64)
+        seen = np.asarray(self.seen, dtype=bool)
+        if depth.shape != shape or seen.shape != shape:
+            raise ValueError(f"depth and seen must be {list(shape)}, got {list(depth.shape)} and {list(seen.shape)}")
+        object.__setattr__(self, "depth", depth)
+        object.__setattr__(self, "seen", seen)
+
+    @property
+    def valid(self) -> np.ndarray:
+        """[H, W] bool: pixels with a usable depth."""
+        return np.isfinite(self.depth) & (self.depth > 0)
+
+
+def invisible_fraction(candidate: Candidate) -> float:
+    """1 - mean(seen) over the pixels with valid depth; 1.0 when no pixel has one."""
+    valid = candidate.valid
+    if not valid.any():
+        return 1.0
+    return 1.0 - float(candidate.seen[valid].mean())
+
+
+def covisibility(a: Candidate, b: Candidate, rel_tol: float = 0.1) -> float:
+    """Share of a's valid pixels that b sees consistently.
+
+    Each valid pixel of `a` is lifted to the world with a.depth and projected into `b`; it
+    counts when it lands inside b's image (nearest pixel), in front of b, and within
+    rel_tol * z_b of b's depth there, so that occluded points do not count.
+
+    Returns:
+        A share in [0, 1]; 0.0 when `a` has no valid pixel.
+    """
+    valid = a.valid
+    n = int(valid.sum())
+    if n == 0:
+        return 0.0
+    points = a.camera.unproject_depth(np.where(valid, a.depth, 0.0))[valid]
+    uv, z = b.camera.project(points)
+    front = z > 0
+    u = np.round(np.where(front, uv[:, 0], -1.0)).astype(np.int64)
+    v = np.round(np.where(front, uv[:, 1], -1.0)).astype(np.int64)
+    inside = front & (u >= 0) & (u < b.camera.width) & (v >= 0) & (v < b.camera.height)
+    target = np.full(len(points), np.nan)
+    target[inside] = b.depth[v[inside], u[inside]]
+    with np.errstate(invalid="ignore"):
+        agree = inside & (target > 0) & (np.abs(z - target) <= rel_tol * z)
+    return float(agree.sum()) / n
+
+
+def select_views(candidates: Sequence[Candidate], config: GenerativeConfig, *, seed: int) -> list[int]:
+    """Greedy selection of the views to inpaint.
+
+    Candidates are taken in the given order (plane-aware cameras first, then the ellipse, as
+    the released code does) and kept when their invisible fraction lies in
+    [min_invisible, max_invisible] and their covisibility with every view kept so far is at
+    most max_covisibility, until views_per_loop are kept.
+
+    Args:
+        candidates: rendered candidates, in priority order.
+        config: min_invisible, max_invisible, max_covisibility and views_per_loop are used.
+        seed: part of the stage's seeded interface; the greedy pass in the given order has no
+            random step, so the result does not depend on it.
+    Returns:
+        Indices into `candidates` of the kept views, ascending.
+    """
+    del seed
+    kept: list[int] = []
+    for i, candidate in enumerate(candidates):
+        if len(kept) >= config.views_per_loop:
+            break
+        if not config.min_invisible <= invisible_fraction(candidate) <= config.max_invisible:
+            continue
+        if any(covisibility(candidate, candidates[k]) > config.max_covisibility for k in kept):
+            continue
+        kept.append(i)
+    return kept
