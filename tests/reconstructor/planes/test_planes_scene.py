@@ -159,3 +159,26 @@ def test_interpolated_depth_never_feeds_a_fit():
         assert np.all(np.abs(out.depth - truth[view.name])[on_plane] < 0.02)
         corrected += int(on_plane.sum())
     assert corrected > 0.2 * len(corrupted) * H * W / 2
+
+
+def test_unit_scale_comes_from_the_poses_stage_scene_frame(tmp_path):
+    from g4splat.planes.stage import scene_unit_scale
+    from g4splat.poses.up_and_scale import ScaleSource, SceneFrame, UpSource
+
+    views, _ = box_views()
+    scale = float(np.random.default_rng().uniform(0.2, 5.0))
+    frame = SceneFrame(
+        up=np.array([0.0, 0.0, 1.0]),
+        units_per_metre=scale,
+        up_source=UpSource.CAMERA_UP,
+        scale_source=ScaleSource.MEDIAN_DEPTH,
+        median_depth=2.0 * scale,
+        camera_extent=1.0,
+    )
+    frame.save(tmp_path)
+    assert scene_unit_scale(tmp_path, tmp_path, views, assumed_view_depth=2.5) == pytest.approx(scale)
+    # Without a job frame, the views' median depth over the assumed room depth.
+    other = tmp_path / "bare"
+    other.mkdir()
+    median = np.median(np.concatenate([v.depth[np.isfinite(v.depth) & (v.depth > 0)] for v in views]))
+    assert scene_unit_scale(other, other, views, assumed_view_depth=2.5) == pytest.approx(median / 2.5)

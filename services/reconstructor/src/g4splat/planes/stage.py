@@ -25,12 +25,16 @@ from g4splat.planes.plane_depth import DepthSource, PlaneAwareDepth
 from g4splat.planes.plane_masks import PlaneMasks
 from g4splat.planes.scene_planes import PlaneView, ScenePlanes, detect_planes, fit_scene_planes, view_plane_depth
 from g4splat.planes.segmentation import make_segmenter
+from g4splat.poses.up_and_scale import SCENE_FRAME_FILE, SceneFrame
 from g4splat.poses.views import PosedViews
 
 
-def scene_unit_scale(scene_dir: Path, views: Sequence[PlaneView], assumed_view_depth: float) -> float:
-    """Scene units per metre: 1 when scene.json says the scene is in metres, else the training
+def scene_unit_scale(out_dir: Path, scene_dir: Path, views: Sequence[PlaneView], assumed_view_depth: float) -> float:
+    """Scene units per metre: the poses stage's estimate (`SceneFrame.units_per_metre`, 1 on
+    metric scenes) when the job has one; else 1 when scene.json says metres, else the training
     views' median depth / `assumed_view_depth` (a room seen from inside)."""
+    if (Path(out_dir) / SCENE_FRAME_FILE).exists():
+        return float(SceneFrame.load(out_dir).units_per_metre)
     metadata = Path(scene_dir) / "scene.json"
     if metadata.exists() and json.loads(metadata.read_text()).get("scale") == "metres":
         return 1.0
@@ -173,7 +177,7 @@ class PlanesStage:
     def run(self, ctx: JobContext) -> dict[str, Any]:
         config: PlanesConfig = ctx.config.planes
         views, chart_curvature = load_plane_views(ctx.out_dir, config.resolution)
-        unit_scale = scene_unit_scale(ctx.scene_dir, views, config.assumed_view_depth)
+        unit_scale = scene_unit_scale(ctx.out_dir, ctx.scene_dir, views, config.assumed_view_depth)
         segmenter = make_segmenter(config, ctx.config.device)
         masks = {}
         for i, view in enumerate(views):
