@@ -122,7 +122,8 @@ def test_structure_loss_pulls_depth_to_the_supervision(scene):
 def test_losses_follow_the_schedule_and_view_weight(scene):
     views, points, cams = scene
     model = initial_model(views, points, cams)
-    cfg = TrainConfig()
+    # The paper's weights: both 2DGS regularisers non-zero, so the schedule shows in both.
+    cfg = TrainConfig(regularizer_weights="g4splat_paper")
     supervision = prepare_supervision(views[0], torch.device("cpu"))
     K = torch.tensor(views[0].camera.K, dtype=torch.float32)
 
@@ -164,7 +165,7 @@ def test_train_presets():
     for cfg in (paper, cpu, test):
         assert cfg.densify_from < cfg.densify_until <= cfg.iterations
         assert cfg.normal_consistency_from < cfg.iterations and cfg.distortion_from < cfg.iterations
-    assert paper.dist_weight() == 500.0 and paper.normal_weight() == 0.25
-    code = TrainConfig(regularizer_weights="g4splat_code")
-    assert (code.dist_weight(), code.normal_weight()) == (0.0, 0.05)
+    assert (paper.dist_weight(), paper.normal_weight()) == (0.0, 0.05), "the released code's weights measured better"
+    stated = TrainConfig(regularizer_weights="g4splat_paper")
+    assert (stated.dist_weight(), stated.normal_weight()) == (500.0, 0.25)
     assert TrainConfig(lambda_dist=7.0).dist_weight() == 7.0

@@ -169,11 +169,14 @@ class TrainConfig(BaseModel):
     ssim_sigma: float = Field(1.5, gt=0.0, description="SSIM Gaussian window sigma in pixels.")
 
     # ---- 2DGS regularisers --------------------------------------------------------------
+    # The released code's weights, not the paper's: on the procedural living room (pm, cpu
+    # preset, 5 views, seed 0) they gave Chamfer 51.6 vs 80.7 cm, F-score 13.7 vs 8.7 %, PSNR
+    # 12.8 vs 10.4 dB and test-depth AbsRel 0.272 vs 0.309 (normal consistency 0.534 vs 0.549).
     regularizer_weights: RegularizerWeights = Field(
-        RegularizerWeights.G4SPLAT_PAPER,
+        RegularizerWeights.G4SPLAT_CODE,
         description="Named (lambda_dist, lambda_normal): g4splat_paper (500, 0.25, the G4Splat "
-        "paper), g4splat_code (0, 0.05, its released code), 2dgs_bounded (1000, 0.05), "
-        "2dgs_unbounded (100, 0.05) (the 2DGS paper).",
+        "paper), g4splat_code (0, 0.05, its released code; the default, which measured better), "
+        "2dgs_bounded (1000, 0.05), 2dgs_unbounded (100, 0.05) (the 2DGS paper).",
     )
     lambda_dist: float | None = Field(
         None,
