@@ -70,7 +70,9 @@ def test_a_posed_scene_is_resized_with_its_cameras_and_ground_truth(box_scene, t
     for name, cam in after.cameras.items():
         original = before.cameras[name]
         assert (cam.width, cam.height) == (80, 60)
-        np.testing.assert_allclose(cam.K[:2], original.K[:2] / 2)
+        expected = original.K[:2] / 2
+        expected[:, 2] = (original.K[:2, 2] + 0.5) / 2 - 0.5  # pixel centres stay pixel centres
+        np.testing.assert_allclose(cam.K[:2], expected)
         np.testing.assert_allclose(cam.world_to_camera, original.world_to_camera, atol=1e-9)
         depth, full = after.read_gt_depth(name), before.read_gt_depth(name)
         assert depth.shape == (60, 80)

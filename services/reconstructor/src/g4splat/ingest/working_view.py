@@ -92,7 +92,7 @@ def working_keypoints(keypoints: np.ndarray, camera: Camera, view: WorkingView) 
     if view.raw_camera is None:
         raise ValueError("an unposed view has no keypoints")
     scale = np.array([view.raw_camera.width / camera.width, view.raw_camera.height / camera.height])
-    scaled = np.asarray(keypoints, dtype=np.float64).reshape(-1, 2) * scale
+    scaled = (np.asarray(keypoints, dtype=np.float64).reshape(-1, 2) + 0.5) * scale - 0.5
     return undistort_points(scaled, view.raw_camera) if view.undistorted else scaled
 
 
