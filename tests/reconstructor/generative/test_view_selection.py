@@ -30,13 +30,16 @@ def _wall_half_width(fov: float = 60.0) -> float:
     return WALL * np.tan(np.radians(fov) / 2.0)
 
 
-def test_invisible_fraction_counts_valid_pixels_only():
+def test_invisible_fraction_counts_every_pixel_of_the_image():
     c = _candidate(unseen_columns=16)
     assert invisible_fraction(c) == pytest.approx(0.25)
+    # Pixels where nothing rendered (no depth) are unseen too: a view showing nothing is not
+    # a view with nothing to inpaint.
     depth = c.depth.copy()
-    depth[:, :16] = np.nan
-    assert invisible_fraction(Candidate(c.camera, depth, c.seen)) == pytest.approx(0.0)
-    assert invisible_fraction(Candidate(c.camera, np.zeros((H, W)), c.seen)) == 1.0
+    depth[:, 16:32] = np.nan
+    seen = c.seen & np.isfinite(depth)
+    assert invisible_fraction(Candidate(c.camera, depth, seen)) == pytest.approx(0.5)
+    assert invisible_fraction(Candidate(c.camera, np.zeros((H, W)), np.zeros((H, W), bool))) == 1.0
 
 
 def test_covisibility_of_shifted_and_occluded_views():

@@ -45,11 +45,9 @@ class Candidate:
 
 
 def invisible_fraction(candidate: Candidate) -> float:
-    """1 - mean(seen) over the pixels with valid depth; 1.0 when no pixel has one."""
-    valid = candidate.valid
-    if not valid.any():
-        return 1.0
-    return 1.0 - float(candidate.seen[valid].mean())
+    """1 - mean(seen) over the whole image: a pixel where nothing renders is as unseen as one
+    behind an unobserved voxel (counting only rendered pixels kept views that show nothing)."""
+    return 1.0 - float(np.asarray(candidate.seen, dtype=bool).mean())
 
 
 def covisibility(a: Candidate, b: Candidate, rel_tol: float = 0.1) -> float:
