@@ -63,7 +63,7 @@ def run_reconstruction(
 ) -> Manifest:
     """Reconstruct the scene at `input_path` into `out_dir` (layout in ARCHITECTURE.md).
 
-    Resumable: stages whose done marker exists under `out_dir/work/done` are skipped, so calling
+    Resumable: stages whose done marker exists in `out_dir`'s `work` / `done` folder are skipped, so calling
     it again with the same arguments after a crash or a cancel continues where it stopped.
 
     Args:

@@ -1,11 +1,12 @@
-"""What the planes stage shows: planes.json, a coloured point cloud of the planes, overlays.
+"""What the planes stage shows: planes.json, a coloured point cloud of the planes, overlays
+(paths relative to the job's output folder).
 
-    OUT/planes.json                         per global plane: normal, offset, centroid, area,
+    planes.json                             per global plane: normal, offset, centroid, area,
                                             inliers, members [(view, local id)], views
-    OUT/work/planes/planes_points.ply       plane pixels lifted with the plane-aware depth,
+    work/planes/planes_points.ply           plane pixels lifted with the plane-aware depth,
                                             coloured by global plane
-    OUT/work/planes/planes_points.png       those points from above (a dollhouse view)
-    OUT/work/planes/<stem>.overlay.png      the image with its planes coloured by global plane
+    work/planes/planes_points.png           those points from above (a dollhouse view)
+    work/planes/<stem>.overlay.png          the image with its planes coloured by global plane
 """
 
 from __future__ import annotations
