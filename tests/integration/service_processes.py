@@ -28,6 +28,9 @@ VENV_BIN = Path(sys.executable).parent
 TEST_SETTINGS = {
     "G4SPLAT_LEASE_TTL_S": "30",
     "G4SPLAT_MAX_ATTEMPTS": "3",
+    # One thread per job: below torch's default on any machine with 2+ cores, so the job record
+    # shows whether the worker's budget reached the job.
+    "G4SPLAT_WORKER_THREADS": "1",
     "G4SPLAT_RECONCILE_INTERVAL_S": "1",
     "G4SPLAT_RECONCILE_GRACE_S": "2",
     "G4SPLAT_VISIBILITY_TIMEOUT_S": "3600",

@@ -23,6 +23,8 @@ def test_a_scene_zip_becomes_downloadable_meshes(service_processes, scene_zip, t
     job = wait_final(service.api_url, job["id"], timeout_s=120)
     assert job["status"] == "succeeded", job
     assert job["progress"] == 1.0 and job["attempts"] == 1
+    ran = [timing for timing in job["stages"] if timing["seconds"] is not None]
+    assert ran and all(timing["threads"] == 1 for timing in ran), job["stages"]
 
     glb = download(service.api_url, job, "mesh.glb")
     ply = download(service.api_url, job, "mesh.ply")

@@ -3,6 +3,7 @@ from __future__ import annotations
 import json
 
 import pytest
+import torch
 from g4splat_shared.enums import Method, Preset, StageStatus
 
 from g4splat.config import resolve_config
@@ -53,6 +54,7 @@ def test_runner_records_stages_and_resumes_after_failure(tmp_path):
     assert calls == ["a", "b", "b"], "a finished stage must not run again on resume"
     assert [s.status for s in manifest.stages] == [StageStatus.DONE, StageStatus.DONE]
     assert manifest.stages[0].summary == {"wrote": "a"}
+    assert all(s.threads == torch.get_num_threads() for s in manifest.stages), "stage times need their thread count"
     saved = json.loads((ctx.out_dir / "manifest.json").read_text())
     assert saved["seed"] == 7 and saved["method"] == "2dgs"
 

@@ -92,6 +92,7 @@ class StageTiming(_Frozen):
     status: StageStatus = Field(StageStatus.PENDING, description="Where the stage is.")
     started_at: datetime | None = Field(None, description="UTC start of its latest run.")
     seconds: float | None = Field(None, ge=0.0, description="Wall time of its latest finished run.")
+    threads: int | None = Field(None, ge=1, description="CPU threads its latest run was given (times depend on it).")
 
 
 class ArtifactRef(_Frozen):

@@ -19,6 +19,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     rec = roles.add_parser("reconstruct", help="run jobs from queue 'reconstruct'; reconciles the store")
     _common(rec, default_concurrency=1)
+    rec.add_argument(
+        "--threads",
+        type=int,
+        help="CPU threads per job (default: $G4SPLAT_WORKER_THREADS, else usable cores // --concurrency, "
+        "so jobs do not contend)",
+    )
     rec.set_defaults(func=_run_reconstruct)
 
     inp = roles.add_parser("inpaint", help="answer inpaint requests on queues inpaint.<backend>")
@@ -75,15 +81,26 @@ def _settings(load: Callable[[], T]) -> T:
 
 
 def _run_reconstruct(args: argparse.Namespace) -> int:
-    from celery.signals import worker_ready, worker_shutdown
+    from celery.signals import worker_process_init, worker_ready, worker_shutdown
 
     from g4splat.core.settings import get_settings
     from g4splat.worker.celery_app import RECONSTRUCT_QUEUE, make_celery
     from g4splat.worker.reconciler import ReconcilerThread
     from g4splat.worker.runtime import reconcile_for
     from g4splat.worker.tasks import register_tasks
+    from g4splat.core.cpu_threads import apply_thread_budget, threads_per_job, usable_cpu_count
 
     settings = _settings(get_settings)
+    try:
+        jobs_at_once = 1 if args.pool == "solo" else max(args.concurrency, 1)
+        requested = args.threads if args.threads is not None else settings.worker_threads
+        threads = threads_per_job(usable_cpu_count(), jobs_at_once, requested)
+    except ValueError as exc:
+        raise UserError(str(exc), code="bad_threads") from exc
+    # Set here for the solo pool and for the environment prefork children inherit; set again in
+    # each child, whose torch may already hold a pool sized before the fork.
+    apply_thread_budget(threads)
+    worker_process_init.connect(lambda **_: apply_thread_budget(threads), weak=False)
     app = make_celery(settings)
     register_tasks(app, settings)
     reconciler = ReconcilerThread(lambda: reconcile_for(settings), settings.reconcile_interval_s)

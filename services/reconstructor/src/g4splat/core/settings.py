@@ -108,6 +108,12 @@ class Settings(BaseSettings):
     )
     lease_ttl_s: float = Field(120.0, gt=0, description="How long a worker's job lease lasts without renewal, seconds.")
     max_attempts: int = Field(3, ge=1, description="Attempts a job gets before it is failed for good.")
+    worker_threads: int | None = Field(
+        None,
+        ge=1,
+        description="CPU threads per job of a reconstruct worker (its --threads wins); unset: usable cores // "
+        "concurrency.",
+    )
     reconcile_interval_s: float = Field(
         30.0, gt=0, description="How often the reconciler re-enqueues queued jobs and fails abandoned ones, seconds."
     )

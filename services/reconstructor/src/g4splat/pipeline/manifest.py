@@ -21,6 +21,7 @@ class StageRecord(BaseModel):
     status: StageStatus = StageStatus.PENDING
     started_at: str | None = None
     seconds: float | None = None
+    threads: int | None = Field(None, description="CPU threads (torch's pool) the stage ran with: its time depends on it.")
     summary: dict[str, Any] = Field(default_factory=dict, description="The stage's own figures.")
     error: str | None = None
 

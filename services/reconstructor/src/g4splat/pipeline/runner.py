@@ -12,6 +12,7 @@ from g4splat_shared.atomic import atomic_write_json
 from g4splat_shared.enums import StageStatus
 
 from g4splat.pipeline.context import JobCanceled, JobContext
+from g4splat.core.cpu_threads import current_threads
 from g4splat.pipeline.manifest import Manifest, library_versions, utc_now
 from g4splat.pipeline.stage import Stage
 
@@ -71,6 +72,7 @@ def run_stages(ctx: JobContext, stages: Sequence[Stage]) -> Manifest:
         ctx.check()
         record.status = StageStatus.RUNNING
         record.started_at = utc_now()
+        record.threads = current_threads()
         record.error = None
         manifest.save(ctx.out_dir)
         start = time.perf_counter()

@@ -12,6 +12,7 @@ from g4splat_shared.enums import StageStatus
 from g4splat_shared.events import JobEvent, JobEventType
 from g4splat_shared.jobs import JobRecord, StageTiming, utc_now
 
+from g4splat.core.cpu_threads import current_threads
 from g4splat.worker.lease import guarded_update, lease_is
 
 RESUMED_NOTE = "already done (resumed)"
@@ -92,9 +93,12 @@ class RecordProgress:
     def stage_started(self, name: str, index: int, total: int) -> None:
         self._index, self._total = index, total
         progress = self._overall(0.0)
+        threads = current_threads()
         self._write(
             lambda r: r.evolve(
-                stage=name, progress=progress, stages=with_stage(r.stages, name, StageStatus.RUNNING, started=True)
+                stage=name,
+                progress=progress,
+                stages=with_stage(r.stages, name, StageStatus.RUNNING, started=True, threads=threads),
             )
         )
         self._publish(JobEventType.STAGE_STARTED, name, progress)
@@ -118,9 +122,16 @@ class RecordProgress:
 
 
 def with_stage(
-    stages: list[StageTiming], name: str, status: StageStatus, *, started: bool = False, seconds: float | None = None
+    stages: list[StageTiming],
+    name: str,
+    status: StageStatus,
+    *,
+    started: bool = False,
+    seconds: float | None = None,
+    threads: int | None = None,
 ) -> list[StageTiming]:
-    """`stages` with stage `name` set to `status` (appended when new)."""
+    """`stages` with stage `name` set to `status` (appended when new); `seconds` and `threads`
+    keep their old values when None."""
     out = []
     found = False
     for timing in stages:
@@ -131,8 +142,13 @@ def with_stage(
                 status=status,
                 started_at=utc_now() if started else timing.started_at,
                 seconds=seconds if seconds is not None else timing.seconds,
+                threads=threads if threads is not None else timing.threads,
             )
         out.append(timing)
     if not found:
-        out.append(StageTiming(name=name, status=status, started_at=utc_now() if started else None, seconds=seconds))
+        out.append(
+            StageTiming(
+                name=name, status=status, started_at=utc_now() if started else None, seconds=seconds, threads=threads
+            )
+        )
     return out
