@@ -1,10 +1,13 @@
 """`g4splat bench depth`: accuracy of the geometry front-end on procedural rooms.
 
-For each `kind:seed` scene and each depth backend: run the `matcha` stages up to `charts`
-(ingest, poses, points, depth_init, charts) under `WORK/runs/` (resumable), then compare at the
-training views, against the scene's gt/depth, the backend's raw depth (metric backends only),
-the depth aligned to the sparse points and the chart depth: AbsRel, delta < 1.25 and coverage.
-A backend that cannot run here (no weights) is reported absent.
+For each `kind:seed` scene and each depth backend: run the `pm` stages up to `planes`
+(ingest, poses, points, depth_init, charts, planes) under `WORK/runs/` (resumable), then compare
+at the training views, against the scene's gt/depth, the backend's raw depth (metric backends
+only), the depth aligned to the sparse points, the chart depth and the plane-aware depth:
+AbsRel, delta < 1.25 and coverage, the chart and plane-aware depth also split into the pixels
+whose initial depth was measured and those the chart filled in. A picture per scene and backend
+(`WORK/sheets/`, see `_depth_sheet`) shows where each is wrong. A backend that cannot run here
+(no weights) is reported absent.
 """
 
 from __future__ import annotations
@@ -73,8 +76,24 @@ def _at_size(depth: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return resized.numpy()
 
 
+def nearest_at_size(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """A label-like map [h, w] (masks, source codes) at [H, W] = `shape`, nearest pixel centre."""
+    rows = np.minimum(((np.arange(shape[0]) + 0.5) * values.shape[0] / shape[0]).astype(int), values.shape[0] - 1)
+    cols = np.minimum(((np.arange(shape[1]) + 0.5) * values.shape[1] / shape[1]).astype(int), values.shape[1] - 1)
+    return values[np.ix_(rows, cols)]
+
+
+def _within(depth: np.ndarray | None, mask: np.ndarray) -> np.ndarray | None:
+    return None if depth is None else np.where(mask, depth, np.nan)
+
+
 def view_errors(
-    gt: np.ndarray, raw: np.ndarray | None, aligned: np.ndarray, chart: np.ndarray | None
+    gt: np.ndarray,
+    raw: np.ndarray | None,
+    aligned: np.ndarray,
+    chart: np.ndarray | None,
+    measured: np.ndarray | None = None,
+    plane_aware: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """Errors of one view's depths (any sizes; resampled to the ground truth's) against `gt`.
 
@@ -83,20 +102,35 @@ def view_errors(
         raw: the backend's metric depth, or None for a relative (disparity) backend.
         aligned: the depth aligned to the sparse points (NaN = none).
         chart: the chart depth (dense), or None for a view without a chart.
+        measured: the chart's bool map of measured (not filled) initial depth, or None.
+        plane_aware: the planes stage's depth (NaN = invalid), or None without planes.
     Returns:
-        {'raw', 'aligned', 'chart', 'chart_on_aligned_pixels'}: each AbsRel, delta < 1.25 (%)
-        and ground-truth coverage, or None when nothing is comparable.
+        {'raw', 'aligned', 'chart', 'chart_on_aligned_pixels', 'plane_aware', 'chart_measured',
+        'chart_filled', 'plane_aware_measured', 'plane_aware_filled'}: each AbsRel,
+        delta < 1.25 (%) and ground-truth coverage, or None when nothing is comparable.
     """
     shape = gt.shape
     aligned_full = _at_size(aligned, shape)
     chart_full = _at_size(chart, shape) if chart is not None else None
+    plane_full = _at_size(plane_aware, shape) if plane_aware is not None else None
+    measured_full = nearest_at_size(measured, shape).astype(bool) if measured is not None else None
+
+    def score(depth: np.ndarray | None) -> dict[str, float] | None:
+        return _metrics(depth, gt) if depth is not None else None
+
+    def split(depth: np.ndarray | None, mask: np.ndarray | None) -> dict[str, float] | None:
+        return score(_within(depth, mask)) if mask is not None else None
+
     return {
-        "raw": _metrics(_at_size(raw, shape), gt) if raw is not None else None,
-        "aligned": _metrics(aligned_full, gt),
-        "chart": _metrics(chart_full, gt) if chart_full is not None else None,
-        "chart_on_aligned_pixels": (
-            _metrics(np.where(np.isfinite(aligned_full), chart_full, np.nan), gt) if chart_full is not None else None
-        ),
+        "raw": score(_at_size(raw, shape) if raw is not None else None),
+        "aligned": score(aligned_full),
+        "chart": score(chart_full),
+        "chart_on_aligned_pixels": score(_within(chart_full, np.isfinite(aligned_full))),
+        "plane_aware": score(plane_full),
+        "chart_measured": split(chart_full, measured_full),
+        "chart_filled": split(chart_full, None if measured_full is None else ~measured_full),
+        "plane_aware_measured": split(plane_full, measured_full),
+        "plane_aware_filled": split(plane_full, None if measured_full is None else ~measured_full),
     }
 
 
@@ -109,7 +143,7 @@ def _mean(per_view: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def run_front_end(scene: Path, out: Path, backend: DepthBackendKind, args: argparse.Namespace):
-    """Run the matcha stages up to charts; returns the manifest."""
+    """Run the pm stages up to planes; returns the manifest."""
     from g4splat_shared.enums import Method, Preset
 
     from g4splat.pipeline.cli_progress import TqdmProgress
@@ -119,18 +153,18 @@ def run_front_end(scene: Path, out: Path, backend: DepthBackendKind, args: argpa
     from g4splat.pipeline.runner import run_stages
 
     config = job_config(Preset(args.preset), views=args.views, overrides={"depth_init": {"backend": backend.value}})
-    stages = stages_for(Method.MATCHA)
+    stages = stages_for(Method.PM)
     names = [s.name for s in stages]
     ctx = JobContext(
         scene_dir=scene.resolve(),
         out_dir=out.resolve(),
         config=config,
-        method=Method.MATCHA,
+        method=Method.PM,
         preset=Preset(args.preset),
         seed=args.seed,
         progress=TqdmProgress(),
     )
-    return run_stages(ctx, stages[: names.index("charts") + 1])
+    return run_stages(ctx, stages[: names.index("planes") + 1])
 
 
 def backend_absent(backend: DepthBackendKind, preset: str) -> str | None:
@@ -149,28 +183,61 @@ def backend_absent(backend: DepthBackendKind, preset: str) -> str | None:
     return None
 
 
-def scene_backend_result(scene: Path, out: Path, manifest: Any) -> dict[str, Any]:
-    """Per-view and mean errors of one finished front-end run."""
-    from g4splat_shared.scene_io import load_scene
+def scene_backend_result(scene: Path, out: Path, manifest: Any, sheet: Path | None = None) -> dict[str, Any]:
+    """Per-view and mean errors of one finished front-end run; the picture goes to `sheet`."""
+    from g4splat_shared.scene_io import load_scene, read_rgb
 
+    from g4splat.bench._depth_sheet import SheetRow, depth_error_sheet
     from g4splat.charts.chart_set import ChartSet
     from g4splat.depth_init.backend import DepthKind
     from g4splat.depth_init.files import InitialDepths
+    from g4splat.planes.files import load_plane_depths, planes_published
+    from g4splat.poses.views import PosedViews
 
     gt_scene = load_scene(scene)
     initial = InitialDepths.load(out)
-    charts = {c.name: c.depth for c in ChartSet.load(out).charts}
-    per_view = {}
+    charts = {c.name: c for c in ChartSet.load(out).charts}
+    planes = load_plane_depths(out) if planes_published(out) else {}
+    images = {v.name: v.image_path for v in PosedViews.load(out).train}
+    per_view, rows = {}, []
     for view in initial.views:
         gt = gt_scene.read_gt_depth(view.name)
         if gt is None:
             continue
         raw = view.estimate.values if view.estimate.kind is DepthKind.DEPTH else None
-        per_view[view.name] = view_errors(gt, raw, view.aligned.depth, charts.get(view.name))
+        chart = charts.get(view.name)
+        plane = planes.get(view.name)
+        per_view[view.name] = view_errors(
+            gt,
+            raw,
+            view.aligned.depth,
+            chart.depth if chart else None,
+            measured=chart.measured if chart else None,
+            plane_aware=plane.depth if plane else None,
+        )
+        image = read_rgb(images[view.name])
+        rows.append(
+            SheetRow(
+                name=Path(view.name).stem,
+                image=nearest_at_size(image, gt.shape),
+                gt=gt,
+                chart=_at_size(chart.depth, gt.shape) if chart else None,
+                plane_aware=_at_size(plane.depth, gt.shape) if plane else None,
+                source=nearest_at_size(plane.source, gt.shape) if plane else None,
+            )
+        )
     if not per_view:
         raise UserError(f"scene {scene} has no gt/depth for its training views", code="no_ground_truth")
-    seconds = {s.name: s.seconds for s in manifest.stages if s.name in ("depth_init", "charts")}
-    return {"mean": _mean(list(per_view.values())), "views": per_view, "stage_seconds": seconds}
+    if sheet is not None:
+        sheet.parent.mkdir(parents=True, exist_ok=True)
+        depth_error_sheet(rows).save(sheet)
+    seconds = {s.name: s.seconds for s in manifest.stages if s.name in ("depth_init", "charts", "planes")}
+    return {
+        "mean": _mean(list(per_view.values())),
+        "views": per_view,
+        "stage_seconds": seconds,
+        "sheet": str(sheet) if sheet is not None else None,
+    }
 
 
 def run(args: argparse.Namespace) -> int:
@@ -189,6 +256,9 @@ def run(args: argparse.Namespace) -> int:
             views = f"-v{args.views}" if args.views else ""
             out = args.work / "runs" / f"{kind}-{seed}-{backend.value}-{args.preset}{views}-s{args.seed}"
             manifest = run_front_end(scene, out, backend, args)
-            results.append({"scene": label, "backend": backend.value, **scene_backend_result(scene, out, manifest)})
+            sheet = args.work / "sheets" / f"{out.name}.png"
+            results.append(
+                {"scene": label, "backend": backend.value, **scene_backend_result(scene, out, manifest, sheet)}
+            )
     emit("depth", results, preset=args.preset, views=args.views or 5, backends=[b.value for b in backends])
     return 0
