@@ -21,7 +21,7 @@ from g4splat.bench._output import emit
 from g4splat.errors import UserError
 
 DEFAULT_SCENES = "living:1,office:2,bedroom:3"
-MESH_KEYS = ("chamfer_cm", "fscore_pct", "normal_consistency")
+MESH_KEYS = ("chamfer_cm", "accuracy_cm", "completeness_cm", "fscore_pct", "normal_consistency")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
