@@ -151,3 +151,39 @@ def test_plane_aware_depth_marks_unreachable_plane_pixels_nan_without_chart_dept
     assert np.isnan(out.depth[top]).all() and np.all(out.source[top] == DepthSource.INVALID)
     assert np.isnan(out.normals[top]).all()
     assert np.all(out.source[-10:] == DepthSource.PLANE) and not np.any(out.depth == 0)
+
+
+def test_interpolated_chart_pixels_are_filled_but_planes_still_reach_them():
+    cam = Camera(K, W, H, np.eye(4))
+    wall = plane([0.3, 0.1, -1], [0, 0, 3.0])
+    labels = np.full((H, W), -1, np.int16)
+    labels[: H // 2] = 0  # top half: the plane
+    truth = ray_plane_depth(wall, K, np.eye(4), W, H, min_ray_cosine=0.05).astype(np.float64)
+    chart = 1.3 * truth  # an interpolation 30 % off ...
+    observed = np.zeros((H, W), bool)
+    observed[:, : W // 4] = True  # ... except on the left quarter, where stereo measured it
+    chart[:, : W // 4] = truth[:, : W // 4]
+    normals = np.zeros((H, W, 3), np.float32)
+    normals[..., 2] = -1
+    common = dict(
+        labels=labels,
+        local_planes={0: wall},
+        K=cam.K,
+        world_to_camera=cam.world_to_camera,
+        chart_depth=chart,
+        chart_normals=normals,
+        initial_depth=None,
+        visible_views=np.full((H, W), 2),
+        min_visible_views=2,
+        min_ray_cosine=0.05,
+        max_depth_ratio=3.0,
+        min_alignment_pixels=10,
+    )
+    out = plane_aware_depth(**common, observed=observed)
+    top, bottom = out.source[: H // 2], out.source[H // 2 :]
+    assert np.all(top == DepthSource.PLANE), "a plane extends over the pixels stereo did not measure"
+    np.testing.assert_allclose(out.depth[: H // 2], truth[: H // 2], rtol=1e-6)
+    assert np.all(bottom[:, : W // 4] == DepthSource.CHART) and np.all(bottom[:, W // 4 :] == DepthSource.FILLED)
+    np.testing.assert_allclose(out.depth[H // 2 :], chart[H // 2 :], rtol=1e-6)  # still published, dense
+    unmarked = plane_aware_depth(**common)
+    assert not np.any(unmarked.source == DepthSource.FILLED)

@@ -6,6 +6,7 @@ import numpy as np
 import torch
 from g4splat_shared.camera import Camera, intrinsics_from_fov
 
+from g4splat.planes.plane_depth import DepthSource
 from g4splat.planes.files import ViewPlaneDepth, load_plane_depths, planes_published, save_index, save_view
 from g4splat.planes.supervision import with_plane_supervision
 from g4splat.train.views import TrainView
@@ -44,3 +45,16 @@ def test_published_views_round_trip_and_reach_training_at_its_resolution(tmp_pat
     assert torch.isnan(a.depth[:, :8]).all() and not torch.any(a.depth == 0)
     torch.testing.assert_close(a.depth[:, 9:], torch.full((24, 23), 2.0))
     torch.testing.assert_close(a.normals[:, 9:], torch.tensor([0.0, 0.0, -1.0]).expand(24, 23, 3))
+
+
+def test_filled_chart_pixels_do_not_supervise(tmp_path):
+    view = published_view("a.png")
+    source = view.source.copy()
+    source[:24, 16:] = DepthSource.FILLED  # the top half's chart depth was interpolated
+    save_view(tmp_path, ViewPlaneDepth(view.name, view.labels, view.depth, view.normals, view.curvature, source))
+    save_index(tmp_path, 1.0, [{"name": "a.png"}])
+    cam = Camera(intrinsics_from_fov(64, 48, 60.0), 64, 48, np.eye(4), name="a.png")
+    (a,) = with_plane_supervision([TrainView(cam, torch.zeros(48, 64, 3), name="a.png")], tmp_path)
+    assert torch.isnan(a.depth[:24, 16:]).all() and (a.normals[:24, 16:] == 0).all()
+    torch.testing.assert_close(a.depth[24:, 16:], torch.full((24, 48), 2.0))
+    assert torch.isfinite(a.normals[24:, 16:]).all() and (a.normals[24:, 16:, 2] == -1).all()

@@ -2,7 +2,7 @@
 
 One row per view: the image, the ground-truth depth, the chart depth's relative error, the
 plane-aware depth's relative error and where each plane-aware pixel came from (plane, chart,
-aligned initial depth, invalid). Errors share one scale (0 to `ERROR_CAP`), depths one range per
+filled-in chart, aligned initial depth, invalid). Errors share one scale (0 to `ERROR_CAP`), depths one range per
 view, so rows compare at a glance.
 """
 
@@ -25,6 +25,7 @@ SOURCE_COLOURS = {
     DepthSource.PLANE: (66, 135, 245),
     DepthSource.CHART: (170, 170, 170),
     DepthSource.INITIAL: (245, 150, 40),
+    DepthSource.FILLED: (80, 80, 80),
 }
 _UNKNOWN = (0, 0, 0)
 
@@ -101,7 +102,7 @@ def depth_error_sheet(rows: Sequence[SheetRow], thumb_width: int = 192) -> Image
                 error_colours(relative_error(row.plane_aware, row.gt)) if row.plane_aware is not None else _blank(shape),
             ),
             Thumbnail(
-                "source: plane/chart/initial",
+                "source: plane/chart/filled",
                 source_colours(row.source) if row.source is not None else _blank(shape),
             ),
         ]

@@ -4,6 +4,10 @@ G4Splat Sec. 3.1: inside each plane mask the depth is where the pixel's ray meet
 global plane, which extends multi-view accuracy over the whole surface, including the parts
 only one view sees. Visible non-plane pixels keep the chart depth; non-plane pixels no other
 view sees take the initial depth aligned (scale and shift) to the plane depth.
+
+Chart pixels whose initial depth was a hole (no stereo match) hold an interpolation with no
+evidence behind it: they are marked FILLED, published for the consumers that need dense depth
+(the visibility grid, pictures) and never supervise training, as in the `matcha` rows.
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ class DepthSource(IntEnum):
     PLANE = 1
     CHART = 2
     INITIAL = 3
+    FILLED = 4
+    """Chart depth where the chart was interpolated, not measured: not supervision."""
 
 
 def camera_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -146,6 +152,7 @@ def plane_aware_depth(
     max_depth_ratio: float,
     min_alignment_pixels: int,
     initial_normals: np.ndarray | None = None,
+    observed: np.ndarray | None = None,
 ) -> PlaneAwareDepth:
     """Compose a view's plane-aware depth.
 
@@ -165,10 +172,13 @@ def plane_aware_depth(
             visible chart pixels instead.
         initial_normals: [H, W, 3] normals for the pixels filled from the initial depth; None
             uses the chart normals there.
+        observed: [H, W] bool, False where the chart depth was interpolated; chart pixels there
+            are FILLED. None: every chart pixel is measured.
     Returns:
         PlaneAwareDepth.
     """
     h, w = labels.shape
+    measured = np.ones((h, w), dtype=bool) if observed is None else np.asarray(observed, dtype=bool)
     depth = np.full((h, w), np.nan, dtype=np.float32)
     normals = np.full((h, w, 3), np.nan, dtype=np.float32)
     source = np.full((h, w), DepthSource.INVALID, dtype=np.uint8)
@@ -199,7 +209,7 @@ def plane_aware_depth(
         init_ok = _valid(initial_depth)
         on_plane = (source == DepthSource.PLANE) & init_ok
         if on_plane.sum() < min_alignment_pixels:
-            on_plane = (source == DepthSource.CHART) & init_ok
+            on_plane = (source == DepthSource.CHART) & init_ok & measured
         alignment = fit_scale_shift(initial_depth[on_plane], depth[on_plane])
         fill_normals = chart_normals if initial_normals is None else initial_normals
         if alignment is not None:
@@ -212,4 +222,5 @@ def plane_aware_depth(
         depth[rest] = chart_depth[rest]
         normals[rest] = chart_normals[rest]
         source[rest] = DepthSource.CHART
+    source[(source == DepthSource.CHART) & ~measured] = DepthSource.FILLED
     return PlaneAwareDepth(depth=depth, normals=normals, source=source, alignment=alignment)

@@ -284,4 +284,5 @@ def view_plane_depth(view: PlaneView, masks: PlaneMasks, planes: ScenePlanes, co
         min_ray_cosine=c.min_ray_cosine,
         max_depth_ratio=c.max_depth_ratio,
         min_alignment_pixels=c.min_alignment_pixels,
+        observed=view.observed,
     )

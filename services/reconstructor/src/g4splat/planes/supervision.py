@@ -2,7 +2,10 @@
 
 The planes stage works at chart resolution; a training view gets the maps resampled to its own
 camera like the chart supervision: depth in inverse depth over valid pixels (invalid stays
-NaN, never 0), normals bilinearly over valid pixels and renormalised.
+NaN, never 0), normals bilinearly over valid pixels and renormalised. FILLED pixels (the
+chart's interpolation across stereo holes) do not supervise, as in the `matcha` rows: measured
+on the procedural rooms their depth is 16-33 % off on average (`g4splat bench depth`), and
+supervising them made `pm` worse than `matcha`.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor
@@ -20,11 +24,13 @@ from g4splat.train.views import TrainView
 
 
 def plane_maps_at(view: ViewPlaneDepth, width: int, height: int) -> tuple[Tensor, Tensor]:
-    """The view's plane-aware depth [height, width] (NaN where invalid) and unit normals
-    [height, width, 3] (zero where no valid normal reaches a pixel)."""
+    """The view's plane-aware depth [height, width] (NaN where invalid or FILLED) and unit
+    normals [height, width, 3] (zero where no valid normal reaches a pixel)."""
     from g4splat.depth_init.resample import resample_depth
+    from g4splat.planes.plane_depth import DepthSource
 
-    depth = torch.from_numpy(view.depth).float()
+    supervised = np.where(view.source == DepthSource.FILLED, np.nan, view.depth).astype(np.float32)
+    depth = torch.from_numpy(supervised)
     resized, _ = resample_depth(depth, torch.ones_like(depth), width, height)
     normals = torch.from_numpy(view.normals).float()
     valid = torch.isfinite(normals).all(dim=-1) & torch.isfinite(depth)
