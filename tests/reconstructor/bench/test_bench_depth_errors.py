@@ -32,7 +32,11 @@ def test_errors_split_into_measured_and_filled_pixels():
     plane[:4] = np.nan
     # The chart at half resolution: the bench resamples every map to the ground truth's size.
     half = chart.reshape(H // 2, 2, W // 2, 2).mean(axis=(1, 3))
-    errors = view_errors(gt, None, np.full((H, W), np.nan), half, measured=measured[::2, ::2], plane_aware=plane)
+    source = np.where(measured, DepthSource.PLANE, DepthSource.FILLED).astype(np.uint8)
+    source[:, 3 * W // 4 :] = DepthSource.PLANE  # a plane reaches half the filled pixels
+    errors = view_errors(
+        gt, None, np.full((H, W), np.nan), half, measured=measured[::2, ::2], plane_aware=plane, source=source
+    )
     assert errors["raw"] is None and errors["aligned"] is None
     assert errors["chart_measured"]["abs_rel"] < 0.02
     assert errors["chart_filled"]["abs_rel"] == pytest.approx(0.5, abs=0.03)
@@ -40,13 +44,22 @@ def test_errors_split_into_measured_and_filled_pixels():
     assert errors["plane_aware_filled"]["abs_rel"] < 1e-5
     assert errors["plane_aware"]["gt_coverage"] == pytest.approx(1 - 4 / H, abs=1e-6)
     assert errors["chart"]["abs_rel"] == pytest.approx(0.25, abs=0.03)
+    # What trains the pm rows: every pixel but the FILLED quarter (and the invalid rows).
+    assert errors["plane_aware_supervised"]["gt_coverage"] == pytest.approx(0.75 * (1 - 4 / H), abs=0.02)
 
 
 def test_views_without_planes_or_measured_maps_give_none():
     gt = _wall()
     errors = view_errors(gt, gt, gt, gt)
     assert errors["raw"]["abs_rel"] < 1e-6 and errors["chart"]["delta_1_25_pct"] == 100.0
-    for key in ("plane_aware", "chart_measured", "chart_filled", "plane_aware_measured", "plane_aware_filled"):
+    for key in (
+        "plane_aware",
+        "chart_measured",
+        "chart_filled",
+        "plane_aware_measured",
+        "plane_aware_filled",
+        "plane_aware_supervised",
+    ):
         assert errors[key] is None
 
 

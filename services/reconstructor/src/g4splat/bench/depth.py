@@ -94,6 +94,7 @@ def view_errors(
     chart: np.ndarray | None,
     measured: np.ndarray | None = None,
     plane_aware: np.ndarray | None = None,
+    source: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """Errors of one view's depths (any sizes; resampled to the ground truth's) against `gt`.
 
@@ -104,16 +105,22 @@ def view_errors(
         chart: the chart depth (dense), or None for a view without a chart.
         measured: the chart's bool map of measured (not filled) initial depth, or None.
         plane_aware: the planes stage's depth (NaN = invalid), or None without planes.
+        source: its DepthSource map (same size), or None.
     Returns:
         {'raw', 'aligned', 'chart', 'chart_on_aligned_pixels', 'plane_aware', 'chart_measured',
-        'chart_filled', 'plane_aware_measured', 'plane_aware_filled'}: each AbsRel,
-        delta < 1.25 (%) and ground-truth coverage, or None when nothing is comparable.
+        'chart_filled', 'plane_aware_measured', 'plane_aware_filled', 'plane_aware_supervised'}:
+        each AbsRel, delta < 1.25 (%) and ground-truth coverage, or None when nothing is
+        comparable. `chart_measured` is what supervises the `matcha` rows and
+        `plane_aware_supervised` (every source but FILLED) what supervises the `pm` rows.
     """
+    from g4splat.planes.plane_depth import DepthSource
+
     shape = gt.shape
     aligned_full = _at_size(aligned, shape)
     chart_full = _at_size(chart, shape) if chart is not None else None
     plane_full = _at_size(plane_aware, shape) if plane_aware is not None else None
     measured_full = nearest_at_size(measured, shape).astype(bool) if measured is not None else None
+    supervised = nearest_at_size(source, shape) != DepthSource.FILLED if source is not None else None
 
     def score(depth: np.ndarray | None) -> dict[str, float] | None:
         return _metrics(depth, gt) if depth is not None else None
@@ -131,6 +138,7 @@ def view_errors(
         "chart_filled": split(chart_full, None if measured_full is None else ~measured_full),
         "plane_aware_measured": split(plane_full, measured_full),
         "plane_aware_filled": split(plane_full, None if measured_full is None else ~measured_full),
+        "plane_aware_supervised": split(plane_full, supervised),
     }
 
 
@@ -214,6 +222,7 @@ def scene_backend_result(scene: Path, out: Path, manifest: Any, sheet: Path | No
             chart.depth if chart else None,
             measured=chart.measured if chart else None,
             plane_aware=plane.depth if plane else None,
+            source=plane.source if plane else None,
         )
         image = read_rgb(images[view.name])
         rows.append(
