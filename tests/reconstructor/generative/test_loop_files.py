@@ -122,7 +122,7 @@ def test_thumbnails_keep_the_aspect_and_never_grow():
 
 def test_a_finetune_continues_without_densifying():
     train = TrainConfig(iterations=2000, densify_from=150, densify_until=1000, opacity_reset_interval=800)
-    finetune = loop_train_config(train, GenerativeConfig(loop_iterations=600))
+    finetune = loop_train_config(train, GenerativeConfig(loop_iterations=600, loop_training=LoopTraining.FINETUNE))
     assert finetune.iterations == 600 and finetune.densify_until == 0
     retrain = loop_train_config(train, GenerativeConfig(loop_iterations=600, loop_training=LoopTraining.RETRAIN))
     assert retrain.iterations == 600 and (retrain.densify_from, retrain.densify_until) == (150, 1000)

@@ -87,6 +87,10 @@ _GENERATIVE_CPU: dict[str, Any] = {
     "width": 256,
     "height": 256,
     "views_per_loop": 4,
+    # Fine-tuning 600 iterations a loop keeps `make demo` within its time budget; retraining the
+    # whole schedule measured better (see GenerativeConfig.loop_training): `--set
+    # generative.loop_training=retrain --set generative.loop_iterations=2000`.
+    "loop_training": "finetune",
     "loop_iterations": 600,
 }
 _GENERATIVE_TEST: dict[str, Any] = {

@@ -136,7 +136,11 @@ class GenerativeConfig(BaseModel):
         description="Weight of the RGB loss of generated views relative to the input views (released code: 0.01).",
     )
     loop_training: LoopTraining = Field(
-        LoopTraining.FINETUNE, description="Each loop continues the surfels or trains new ones from scratch."
+        LoopTraining.RETRAIN,
+        description="Each loop continues the surfels or trains new ones from scratch (the released code "
+        "retrains; the paper says fine-tune). Measured on the procedural living room (cpu budget, one "
+        "seed, the same first training): retraining 2000 iterations a loop gave Chamfer 43.8 cm and "
+        "test-depth AbsRel 0.204 against 54.9 cm and 0.269 for fine-tuning 600, at 2.3x the loop time.",
     )
     loop_iterations: int = Field(7000, ge=0, description="Training iterations of each loop (paper: 7000).")
     mask_source: MaskSource = Field(
