@@ -77,10 +77,10 @@ def _at_size(depth: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
 
 
 def nearest_at_size(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """A label-like map [h, w] (masks, source codes) at [H, W] = `shape`, nearest pixel centre."""
-    rows = np.minimum(((np.arange(shape[0]) + 0.5) * values.shape[0] / shape[0]).astype(int), values.shape[0] - 1)
-    cols = np.minimum(((np.arange(shape[1]) + 0.5) * values.shape[1] / shape[1]).astype(int), values.shape[1] - 1)
-    return values[np.ix_(rows, cols)]
+    """A label-like map [h, w, ...] (masks, source codes) at [H, W] = `shape`, nearest pixel centre."""
+    from g4splat.depth_init.resample import nearest_resample
+
+    return nearest_resample(values, shape[1], shape[0])
 
 
 def _within(depth: np.ndarray | None, mask: np.ndarray) -> np.ndarray | None:

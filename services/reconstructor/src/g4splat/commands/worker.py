@@ -83,12 +83,12 @@ def _settings(load: Callable[[], T]) -> T:
 def _run_reconstruct(args: argparse.Namespace) -> int:
     from celery.signals import worker_process_init, worker_ready, worker_shutdown
 
+    from g4splat.core.cpu_threads import apply_thread_budget, threads_per_job, usable_cpu_count
     from g4splat.core.settings import get_settings
     from g4splat.worker.celery_app import RECONSTRUCT_QUEUE, make_celery
     from g4splat.worker.reconciler import ReconcilerThread
     from g4splat.worker.runtime import reconcile_for
     from g4splat.worker.tasks import register_tasks
-    from g4splat.core.cpu_threads import apply_thread_budget, threads_per_job, usable_cpu_count
 
     settings = _settings(get_settings)
     try:

@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor
 
 _EPS = 1e-12
+
+
+def nearest_resample(values: np.ndarray, width: int, height: int) -> np.ndarray:
+    """A label-like map [h, w, ...] (masks, counts, source codes) at [height, width, ...]: each
+    output pixel takes the input pixel under its centre."""
+    rows = np.minimum((np.arange(height) + 0.5) * values.shape[0] / height, values.shape[0] - 1).astype(int)
+    cols = np.minimum((np.arange(width) + 0.5) * values.shape[1] / width, values.shape[1] - 1).astype(int)
+    return values[np.ix_(rows, cols)]
 
 
 def longer_side_size(width: int, height: int, longer: int) -> tuple[int, int]:

@@ -11,8 +11,8 @@ from typing import Any
 from g4splat_shared.atomic import atomic_write_json
 from g4splat_shared.enums import StageStatus
 
-from g4splat.pipeline.context import JobCanceled, JobContext
 from g4splat.core.cpu_threads import current_threads
+from g4splat.pipeline.context import JobCanceled, JobContext
 from g4splat.pipeline.manifest import Manifest, library_versions, utc_now
 from g4splat.pipeline.stage import Stage
 

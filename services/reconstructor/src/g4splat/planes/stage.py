@@ -55,22 +55,19 @@ def _resized_maps(chart: Any, width: int, height: int) -> tuple[np.ndarray, ...]
     import torch
     import torch.nn.functional as F
 
-    from g4splat.depth_init.resample import resample_depth
+    from g4splat.depth_init.resample import nearest_resample, resample_depth
 
     depth, _ = resample_depth(torch.from_numpy(chart.depth).float(), torch.ones(chart.depth.shape), width, height)
     normals = torch.from_numpy(np.nan_to_num(chart.normals)).float().permute(2, 0, 1)[None]
     normals = F.interpolate(normals, size=(height, width), mode="bilinear", align_corners=False)[0].permute(1, 2, 0)
     normals = F.normalize(normals, dim=-1).numpy()
     normals[np.linalg.norm(normals, axis=-1) < 0.5] = np.nan
-    rows = np.minimum((np.arange(height) + 0.5) * chart.depth.shape[0] / height, chart.depth.shape[0] - 1).astype(int)
-    cols = np.minimum((np.arange(width) + 0.5) * chart.depth.shape[1] / width, chart.depth.shape[1] - 1).astype(int)
-    nearest = np.ix_(rows, cols)
     return (
         depth.numpy(),
         normals.astype(np.float32),
-        chart.curvature[nearest],
-        chart.visibility[nearest],
-        chart.measured[nearest],
+        nearest_resample(chart.curvature, width, height),
+        nearest_resample(chart.visibility, width, height),
+        nearest_resample(chart.measured, width, height),
     )
 
 

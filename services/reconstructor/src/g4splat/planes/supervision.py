@@ -4,7 +4,7 @@ The planes stage works at chart resolution; a training view gets the maps resamp
 camera like the chart supervision: depth in inverse depth over valid pixels (invalid stays
 NaN, never 0), normals bilinearly over valid pixels and renormalised. FILLED pixels (the
 chart's interpolation across stereo holes) do not supervise, as in the `matcha` rows: measured
-on the procedural rooms their depth is 16-33 % off on average (`g4splat bench depth`), and
+on the procedural rooms their depth is 16-28 % off on average per room (`g4splat bench depth`), and
 supervising them made `pm` worse than `matcha`.
 """
 
