@@ -48,6 +48,22 @@ def test_errors_split_into_measured_and_filled_pixels():
     assert errors["plane_aware_supervised"]["gt_coverage"] == pytest.approx(0.75 * (1 - 4 / H), abs=0.02)
 
 
+def test_supervising_depth_is_split_by_source():
+    gt = _wall()
+    plane = gt.copy()
+    plane[:, W // 2 :] *= 1.2  # the layout half is 20 % off
+    source = np.full((H, W), DepthSource.PLANE, dtype=np.uint8)
+    source[:, W // 2 :] = DepthSource.LAYOUT
+    source[: H // 4, W // 2 :] = DepthSource.FILLED
+    errors = view_errors(gt, None, np.full((H, W), np.nan), gt, plane_aware=plane, source=source)
+    assert errors["plane_aware_plane"]["abs_rel"] < 1e-6
+    assert errors["plane_aware_plane"]["gt_coverage"] == pytest.approx(0.5)
+    assert errors["plane_aware_layout"]["abs_rel"] == pytest.approx(0.2, abs=1e-5)
+    assert errors["plane_aware_layout"]["gt_coverage"] == pytest.approx(0.5 * 0.75)
+    assert errors["plane_aware_chart"] is None and errors["plane_aware_initial"] is None
+    assert errors["plane_aware_supervised"]["gt_coverage"] == pytest.approx(0.5 + 0.5 * 0.75)
+
+
 def test_views_without_planes_or_measured_maps_give_none():
     gt = _wall()
     errors = view_errors(gt, gt, gt, gt)
@@ -59,6 +75,7 @@ def test_views_without_planes_or_measured_maps_give_none():
         "plane_aware_measured",
         "plane_aware_filled",
         "plane_aware_supervised",
+        "plane_aware_layout",
     ):
         assert errors[key] is None
 

@@ -26,6 +26,7 @@ SOURCE_COLOURS = {
     DepthSource.CHART: (170, 170, 170),
     DepthSource.INITIAL: (245, 150, 40),
     DepthSource.FILLED: (80, 80, 80),
+    DepthSource.LAYOUT: (60, 200, 90),
 }
 _UNKNOWN = (0, 0, 0)
 

@@ -83,6 +83,9 @@ def nearest_at_size(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return nearest_resample(values, shape[1], shape[0])
 
 
+SUPERVISING_SOURCES = ("PLANE", "CHART", "INITIAL", "LAYOUT")
+
+
 def _within(depth: np.ndarray | None, mask: np.ndarray) -> np.ndarray | None:
     return None if depth is None else np.where(mask, depth, np.nan)
 
@@ -111,7 +114,9 @@ def view_errors(
         'chart_filled', 'plane_aware_measured', 'plane_aware_filled', 'plane_aware_supervised'}:
         each AbsRel, delta < 1.25 (%) and ground-truth coverage, or None when nothing is
         comparable. `chart_measured` is what supervises the `matcha` rows and
-        `plane_aware_supervised` (every source but FILLED) what supervises the `pm` rows.
+        `plane_aware_supervised` (every source but FILLED) what supervises the `pm` rows, and
+        `plane_aware_<source>` splits it by where each pixel came from (plane, chart, initial,
+        layout); their `gt_coverage` is the share of the view's pixels each supervises.
     """
     from g4splat.planes.plane_depth import DepthSource
 
@@ -120,7 +125,8 @@ def view_errors(
     chart_full = _at_size(chart, shape) if chart is not None else None
     plane_full = _at_size(plane_aware, shape) if plane_aware is not None else None
     measured_full = nearest_at_size(measured, shape).astype(bool) if measured is not None else None
-    supervised = nearest_at_size(source, shape) != DepthSource.FILLED if source is not None else None
+    source_full = nearest_at_size(source, shape) if source is not None else None
+    supervised = source_full != DepthSource.FILLED if source_full is not None else None
 
     def score(depth: np.ndarray | None) -> dict[str, float] | None:
         return _metrics(depth, gt) if depth is not None else None
@@ -139,6 +145,10 @@ def view_errors(
         "plane_aware_measured": split(plane_full, measured_full),
         "plane_aware_filled": split(plane_full, None if measured_full is None else ~measured_full),
         "plane_aware_supervised": split(plane_full, supervised),
+        **{
+            f"plane_aware_{kind.name.lower()}": split(plane_full, None if source_full is None else source_full == kind)
+            for kind in (DepthSource[name] for name in SUPERVISING_SOURCES)
+        },
     }
 
 

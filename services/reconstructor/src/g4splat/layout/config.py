@@ -62,11 +62,13 @@ class LayoutConfig(BaseModel):
         0.7, gt=0.5, le=1.0, description="... and at least this share of the swept pixels agree."
     )
     swept_support: float = Field(
-        0.5,
+        0.25,
         ge=0.0,
         le=1.0,
         description="Support of a pixel labelled by the sweeps alone (its superpixel took no "
-        "orientation: superpixels split at every dark line of a tiled floor).",
+        "orientation: superpixels split at every dark line of a tiled floor). Below "
+        "`min_confidence`, so such pixels get layout depth but do not supervise: measured on the "
+        "living room, they are mostly wrong.",
     )
     min_contacts: float = Field(
         0.025,
@@ -113,12 +115,32 @@ class LayoutConfig(BaseModel):
         "the floor (then the floor's confidence is `assumed_floor_confidence`).",
     )
     assumed_floor_confidence: float = Field(0.5, ge=0.0, le=1.0)
+    measured_floor_confidence: float = Field(
+        0.9,
+        ge=0.0,
+        le=1.0,
+        description="Confidence of a floor height taken from measured pixels the layout labels floor "
+        "(no global floor plane).",
+    )
     min_floor_area_m2: float = Field(
         0.5, ge=0.0, description="Horizontal global planes smaller than this do not count as floor or ceiling."
+    )
+    max_disagreement: float = Field(
+        0.1,
+        gt=0.0,
+        description="A superpixel whose layout depth is off the view's measured or plane depth by more "
+        "than this (median relative difference) gets no layout depth at all.",
     )
     min_confidence: float = Field(
         0.3,
         ge=0.0,
         le=1.0,
-        description="Layout pixels below this confidence do not supervise (they stay FILLED).",
+        description="Layout pixels below this confidence do not supervise (they stay FILLED), on "
+        "superpixels whose measured or plane depth confirms the layout ...",
+    )
+    min_unchecked_confidence: float = Field(
+        0.6,
+        ge=0.0,
+        le=1.0,
+        description="... and below this on superpixels with nothing to check the layout against.",
     )

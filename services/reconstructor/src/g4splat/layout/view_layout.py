@@ -36,30 +36,27 @@ def view_segments(image: np.ndarray, config: LayoutConfig) -> Segments:
     return detect_segments(image, config.min_segment_length * float(np.hypot(h, w)))
 
 
-def view_layout(
+@dataclass(frozen=True)
+class ViewOrientation:
+    """A view's segments, their axes, its vanishing points and orientation map."""
+
+    segments: Segments
+    classes: np.ndarray
+    vanishing_points: np.ndarray
+    orientation: OrientationMap
+
+
+def view_orientation(
     *,
     image: np.ndarray,
     K: np.ndarray,
     world_to_camera: np.ndarray,
     axes: np.ndarray,
     regions: np.ndarray,
-    heights: RoomHeights,
     config: LayoutConfig,
-    unit_scale: float,
-    snap_planes: tuple[SnapPlane, ...] = (),
     segments: Segments | None = None,
-) -> ViewLayout:
-    """The layout of one view.
-
-    Args:
-        image: [H, W, 3] uint8 RGB; K: [3, 3]; world_to_camera: [4, 4].
-        axes: [3, 3] the scene's Manhattan frame (`ManhattanFrame.axes`).
-        regions: [H, W] int superpixel ids (>= 0).
-        heights: floor and ceiling heights along axes[2].
-        config: the layout config; unit_scale: scene units per metre.
-        snap_planes: global planes walls may snap to.
-        segments: the view's segments when already detected (`view_segments`).
-    """
+) -> ViewOrientation:
+    """Segments -> axes -> line sweeping -> superpixel cut (arguments as in `view_layout`)."""
     h, w = regions.shape
     segs = view_segments(image, config) if segments is None else segments
     R = np.asarray(world_to_camera, dtype=np.float64)[:3, :3]
@@ -81,9 +78,42 @@ def view_layout(
         swept_support=config.swept_support,
         gap_width=config.gap_width,
     )
+    return ViewOrientation(segs, classes, vps, orientation)
+
+
+def view_layout(
+    *,
+    image: np.ndarray,
+    K: np.ndarray,
+    world_to_camera: np.ndarray,
+    axes: np.ndarray,
+    regions: np.ndarray,
+    heights: RoomHeights,
+    config: LayoutConfig,
+    unit_scale: float,
+    snap_planes: tuple[SnapPlane, ...] = (),
+    segments: Segments | None = None,
+    orientation: ViewOrientation | None = None,
+) -> ViewLayout:
+    """The layout of one view.
+
+    Args:
+        image: [H, W, 3] uint8 RGB; K: [3, 3]; world_to_camera: [4, 4].
+        axes: [3, 3] the scene's Manhattan frame (`ManhattanFrame.axes`).
+        regions: [H, W] int superpixel ids (>= 0).
+        heights: floor and ceiling heights along axes[2].
+        config: the layout config; unit_scale: scene units per metre.
+        snap_planes: global planes walls may snap to.
+        segments: the view's segments when already detected (`view_segments`).
+        orientation: the view's orientation when already computed (`view_orientation`).
+    """
+    h, w = regions.shape
+    found = orientation or view_orientation(
+        image=image, K=K, world_to_camera=world_to_camera, axes=axes, regions=regions, config=config, segments=segments
+    )
     depth = layout_depth(
-        labels=orientation.labels,
-        support=orientation.support,
+        labels=found.orientation.labels,
+        support=found.orientation.support,
         regions=regions,
         K=K,
         world_to_camera=world_to_camera,
@@ -98,4 +128,4 @@ def view_layout(
         connected_confidence=config.connected_confidence,
         box_tolerance=config.box_tolerance,
     )
-    return ViewLayout(segs, classes, vps, orientation, depth)
+    return ViewLayout(found.segments, found.classes, found.vanishing_points, found.orientation, depth)

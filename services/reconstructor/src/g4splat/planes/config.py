@@ -14,6 +14,8 @@ from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from g4splat.layout.config import LayoutConfig
+
 
 class SegmentationBackend(str, Enum):
     """Where the instance masks that cut normal clusters into planes come from.
@@ -283,6 +285,9 @@ class PlanesConfig(BaseModel):
     merge: MergeConfig = Field(default_factory=MergeConfig)
     fit: FitConfig = Field(default_factory=FitConfig)
     depth: PlaneDepthConfig = Field(default_factory=PlaneDepthConfig)
+    layout: LayoutConfig = Field(
+        default_factory=LayoutConfig, description="Single-view room structure for views stereo left bare."
+    )
     assumed_view_depth: float = Field(
         2.5,
         gt=0.0,

@@ -209,3 +209,39 @@ def render_points(
 def write_points_preview(path: Path, cloud: PlanePoints, cameras: Sequence[Camera]) -> Path:
     camera = dollhouse_camera(cameras, cloud.points)
     return _save_png(Path(path), render_points(cloud.points, cloud.colours, camera, cloud.normals))
+
+
+ORIENTATION_COLOURS = np.array(
+    [(0, 0, 0), (220, 60, 50), (60, 80, 220), (60, 200, 80), (230, 200, 50)], dtype=np.float64
+)
+"""Unknown, floor, ceiling, wall x, wall y (`g4splat.layout.orientation.Orientation`)."""
+
+
+def layout_picture(image: np.ndarray, labels: np.ndarray, depth: np.ndarray, source: np.ndarray) -> np.ndarray:
+    """[H, 3W + 2 gaps, 3] uint8: the image under its orientation labels | the layout depth
+    (turbo, near dark, black where none) | where the layout supervises (green) beside the
+    measured and plane pixels (grey) and the unsupervised ones (black)."""
+    from matplotlib import colormaps
+
+    tint = np.where(labels[..., None] > 0, 0.45 * image + 0.55 * ORIENTATION_COLOURS[labels], 0.5 * image)
+    known = np.isfinite(depth)
+    lo, hi = (np.percentile(depth[known], [2, 98]) if known.any() else (0.0, 1.0))
+    scaled = np.clip((np.where(known, depth, lo) - lo) / max(hi - lo, 1e-9), 0, 1)
+    coloured = colormaps["turbo"](scaled)[..., :3] * 255
+    coloured[~known] = 0
+    used = np.zeros(image.shape)
+    used[np.isin(source, [DepthSource.PLANE, DepthSource.CHART, DepthSource.INITIAL])] = 150
+    used[source == DepthSource.LAYOUT] = (60, 200, 90)
+    gap = np.full((image.shape[0], 4, 3), 255.0)
+    return np.concatenate([tint, gap, coloured, gap, used], axis=1).astype(np.uint8)
+
+
+def write_layout_pictures(
+    folder: Path, views: Mapping[str, PlaneView], layout: Any, depths: Mapping[str, PlaneAwareDepth]
+) -> list[Path]:
+    """`<stem>.layout.png` for every view with a layout (`layout_picture`)."""
+    paths = []
+    for name, found in layout.views.items():
+        picture = layout_picture(views[name].image, found.orientation.labels, found.depth.depth, depths[name].source)
+        paths.append(_save_png(Path(folder) / f"{Path(name).stem}.layout.png", picture))
+    return paths

@@ -9,6 +9,10 @@
       <stem>.curvature.npy       [H, W] float32 mean curvature (k1 + k2) / 2: 0 on planes, the
                                  chart's elsewhere
       <stem>.source.npy          [H, W] uint8 DepthSource per pixel
+      <stem>.layout_depth.npy    views with a layout (`g4splat.layout`): [H, W] float32 its
+      <stem>.layout_confidence.npy   z-depth (NaN none), confidence in [0, 1] and
+      <stem>.orientation.npy         uint8 Orientation labels, before the merge
+      <stem>.layout.png          picture: orientation | layout depth | what supervises
 """
 
 from __future__ import annotations
@@ -98,3 +102,40 @@ def planes_published(out_dir: Path) -> bool:
 
 def membership_path(out_dir: Path) -> Path:
     return Path(out_dir) / PLANES_DIR / MEMBERSHIP_FILE
+
+
+@dataclass(frozen=True)
+class ViewLayoutMaps:
+    """One view's published layout (before its merge into the plane-aware depth).
+
+    Attributes:
+        name: image name; depth: [H, W] float32 (NaN none); confidence: [H, W] float32;
+        orientation: [H, W] uint8 `g4splat.layout.orientation.Orientation`.
+    """
+
+    name: str
+    depth: np.ndarray
+    confidence: np.ndarray
+    orientation: np.ndarray
+
+
+def save_layout(out_dir: Path, maps: ViewLayoutMaps) -> None:
+    folder = Path(out_dir) / PLANES_DIR
+    stem = Path(maps.name).stem
+    _save_npy(folder / f"{stem}.layout_depth.npy", maps.depth.astype(np.float32))
+    _save_npy(folder / f"{stem}.layout_confidence.npy", maps.confidence.astype(np.float32))
+    _save_npy(folder / f"{stem}.orientation.npy", maps.orientation.astype(np.uint8))
+
+
+def load_layout(out_dir: Path, name: str) -> ViewLayoutMaps | None:
+    """The view's layout maps, None when it got no layout."""
+    folder = Path(out_dir) / PLANES_DIR
+    stem = Path(name).stem
+    if not (folder / f"{stem}.layout_depth.npy").exists():
+        return None
+    return ViewLayoutMaps(
+        name=name,
+        depth=np.load(folder / f"{stem}.layout_depth.npy"),
+        confidence=np.load(folder / f"{stem}.layout_confidence.npy"),
+        orientation=np.load(folder / f"{stem}.orientation.npy"),
+    )

@@ -29,6 +29,8 @@ class DepthSource(IntEnum):
     INITIAL = 3
     FILLED = 4
     """Chart depth where the chart was interpolated, not measured: not supervision."""
+    LAYOUT = 5
+    """Single-view room structure (`g4splat.layout`) where nothing measured or plane-fitted is."""
 
 
 def camera_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:

@@ -20,7 +20,16 @@ from PIL import Image
 from g4splat.pipeline.context import JobContext
 from g4splat.planes import export
 from g4splat.planes.config import PlanesConfig
-from g4splat.planes.files import PLANES_DIR, ViewPlaneDepth, membership_path, save_index, save_view
+from g4splat.planes.files import (
+    PLANES_DIR,
+    ViewLayoutMaps,
+    ViewPlaneDepth,
+    membership_path,
+    save_index,
+    save_layout,
+    save_view,
+)
+from g4splat.planes.layout_views import SceneLayout, layout_note, layout_summary, scene_layout, with_layout
 from g4splat.planes.plane_depth import DepthSource, PlaneAwareDepth
 from g4splat.planes.plane_masks import PlaneMasks
 from g4splat.planes.scene_planes import PlaneView, ScenePlanes, detect_planes, fit_scene_planes, view_plane_depth
@@ -71,12 +80,16 @@ def _resized_maps(chart: Any, width: int, height: int) -> tuple[np.ndarray, ...]
     )
 
 
-def load_plane_views(out_dir: Path, resolution: int) -> tuple[list[PlaneView], dict[str, np.ndarray]]:
+def load_plane_views(
+    out_dir: Path, resolution: int, *, with_uncharted: bool = False
+) -> tuple[list[PlaneView], dict[str, np.ndarray]]:
     """The charted training views at the planes' resolution, and each view's chart curvature.
 
     Each view's camera is its input camera with the longer side at most `resolution`; images,
     charts and initial depths are resampled to it. `visible_views` is the chart's visibility
     count plus the view itself; `observed` is where the chart's depth was measured, not filled.
+    With `with_uncharted`, the training views the charts stage skipped (no initial depth) come
+    after them with no depth at all, for the layout to give them some.
     """
     import torch
 
@@ -109,7 +122,31 @@ def load_plane_views(out_dir: Path, resolution: int) -> tuple[list[PlaneView], d
             )
         )
         curvature[chart.name] = chart_curvature
+    if with_uncharted:
+        charted = {c.name for c in charts.charts}
+        for source in posed.values():
+            if source.name not in charted:
+                views.append(uncharted_view(source, resolution))
+                curvature[source.name] = np.zeros((views[-1].camera.height, views[-1].camera.width), np.float32)
     return views, curvature
+
+
+def uncharted_view(source: Any, resolution: int) -> PlaneView:
+    """A training view without a chart as the planes see it: image and camera, no depth."""
+    from g4splat.depth_init.resample import longer_side_size
+
+    width, height = longer_side_size(source.camera.width, source.camera.height, resolution)
+    nothing = np.full((height, width), np.nan, dtype=np.float32)
+    return PlaneView(
+        name=source.name,
+        camera=source.camera.resized(width, height),
+        image=_resized_image(source.image_path, width, height),
+        depth=nothing,
+        normals=np.full((height, width, 3), np.nan, dtype=np.float32),
+        visible_views=np.zeros((height, width), dtype=np.int64),
+        initial_depth=None,
+        observed=np.zeros((height, width), dtype=bool),
+    )
 
 
 def index_entry(view: PlaneView, masks: PlaneMasks, depth: PlaneAwareDepth) -> dict[str, Any]:
@@ -130,17 +167,23 @@ def publish_plane_depth(
     planes: ScenePlanes,
     config: PlanesConfig,
     curvature: Mapping[str, np.ndarray],
+    layout: SceneLayout | None = None,
+    base: Mapping[str, PlaneAwareDepth] | None = None,
 ) -> tuple[dict[str, PlaneAwareDepth], dict[str, ViewPlaneDepth], list[dict[str, Any]]]:
     """Compute and save every view's plane-aware depth (`work/planes/<stem>.*.npy`).
 
     Args:
         curvature: view name -> [H, W] mean curvature off the planes (0 is written on them).
+        layout: the layouts of the views that got one (`scene_layout`), or None.
+        base: the views' plane-aware depth before the layout, when already computed.
     Returns:
         (plane-aware depth, the published maps, index entries), per view in order.
     """
     depths, published, entries = {}, {}, []
     for view in views:
-        depth = view_plane_depth(view, masks[view.name], planes, config)
+        depth = base[view.name] if base is not None else view_plane_depth(view, masks[view.name], planes, config)
+        if layout is not None and view.name in layout.views:
+            depth = with_layout(depth, layout.views[view.name], layout.regions[view.name], config.layout)
         depths[view.name] = depth
         on_plane = depth.source == DepthSource.PLANE
         view_curvature = np.where(on_plane, 0.0, curvature[view.name]).astype(np.float32)
@@ -148,7 +191,10 @@ def publish_plane_depth(
         maps = ViewPlaneDepth(view.name, labels, depth.depth, depth.normals, view_curvature, depth.source)
         save_view(out_dir, maps)
         published[view.name] = maps
-        entries.append(index_entry(view, masks[view.name], depth))
+        entry = index_entry(view, masks[view.name], depth)
+        if layout is not None and view.name in layout.views:
+            entry["layout"] = layout.reasons[view.name]
+        entries.append(entry)
     return depths, published, entries
 
 
@@ -173,7 +219,7 @@ class PlanesStage:
 
     def run(self, ctx: JobContext) -> dict[str, Any]:
         config: PlanesConfig = ctx.config.planes
-        views, chart_curvature = load_plane_views(ctx.out_dir, config.resolution)
+        views, chart_curvature = load_plane_views(ctx.out_dir, config.resolution, with_uncharted=config.layout.enabled)
         unit_scale = scene_unit_scale(ctx.out_dir, ctx.scene_dir, views, config.assumed_view_depth)
         segmenter = make_segmenter(config, ctx.config.device)
         masks = {}
@@ -188,11 +234,32 @@ class PlanesStage:
             seed=ctx.seed,
             progress=lambda fraction, message: ctx.report(0.3 + 0.5 * fraction, message),
         )
-        ctx.report(0.8, "plane-aware depth")
-        depths, _, entries = publish_plane_depth(ctx.out_dir, views, masks, planes, config, chart_curvature)
+        base = {v.name: view_plane_depth(v, masks[v.name], planes, config) for v in views}
+        layout = scene_layout(
+            ctx.out_dir,
+            views,
+            planes,
+            base,
+            config,
+            unit_scale=unit_scale,
+            progress=lambda fraction, message: ctx.report(0.8 + 0.1 * fraction, message),
+        )
+        if layout is not None:
+            ctx.note(layout_note(layout))
+        ctx.report(0.9, "plane-aware depth")
+        depths, _, entries = publish_plane_depth(
+            ctx.out_dir, views, masks, planes, config, chart_curvature, layout=layout, base=base
+        )
         planes.membership.save(membership_path(ctx.out_dir))
-        ctx.report(0.9, "exports")
+        ctx.report(0.95, "exports")
         write_exports(ctx.out_dir, views, masks, depths, planes)
+        if layout is not None:
+            for name, found in layout.views.items():
+                save_layout(
+                    ctx.out_dir,
+                    ViewLayoutMaps(name, found.depth.depth, found.depth.confidence, found.orientation.labels),
+                )
+            export.write_layout_pictures(Path(ctx.out_dir) / PLANES_DIR, {v.name: v for v in views}, layout, depths)
         save_index(ctx.out_dir, unit_scale, entries)
         fitted = [p for p in planes.planes if p.fitted]
         return {
@@ -205,5 +272,6 @@ class PlanesStage:
             "plane_pixel_fraction": round(
                 float(np.mean([(d.source == DepthSource.PLANE).mean() for d in depths.values()])), 4
             ),
+            "layout": None if layout is None else layout_summary(layout),
             "views": entries,
         }
