@@ -152,6 +152,21 @@ def test_files_on_disk_are_what_the_generator_renders(scene_root):
         )
 
 
+def test_wide_split_takes_the_least_overlapping_views_of_the_largest_set(scene_root):
+    from g4splat.synth.wide_split import overlap_matrix
+
+    wide, default, largest = (read_split(scene_root / f) for f in ("split-wide.json", "split.json", "split-15.json"))
+    assert len(wide.train) == 5 and set(wide.train) <= set(largest.train)
+    assert wide.test == default.test
+    scene = load_scene(scene_root)
+
+    def worst(names):
+        m = overlap_matrix([scene.read_gt_depth(n) for n in names], [scene.cameras[n] for n in names])
+        return np.max(np.maximum(m, m.T)[np.triu_indices(len(names), 1)])
+
+    assert worst(wide.train) <= worst(default.train)
+
+
 def test_images_are_textured_not_flat(scene_root):
     scene = load_scene(scene_root)
     image = scene.read_image("0020.png").astype(np.float64)

@@ -19,7 +19,15 @@ from typing import Any
 from g4splat_shared.enums import InpainterBackend, Method, Preset
 
 from g4splat.bench._output import emit
-from g4splat.bench.recon import DEFAULT_SCENES, ensure_scene, mean_of, parse_scenes, scene_result
+from g4splat.bench.recon import (
+    DEFAULT_SCENES,
+    add_split_argument,
+    ensure_split_scene,
+    mean_of,
+    parse_scenes,
+    scene_result,
+    split_suffix,
+)
 from g4splat.errors import UserError
 
 DEFAULT_METHODS = "matcha,gp,pm,pm_gp,g4splat"
@@ -134,12 +142,13 @@ def run(args: argparse.Namespace) -> int:
             label = f"{kind}:{seed}"
             print(f"bench ablation: {method.value} on {label}", file=sys.stderr, flush=True)
             start = time.perf_counter()
-            scene = ensure_scene(args.work / "scenes" / f"{kind}-{seed}", kind, seed)
+            scene = ensure_split_scene(args.work, kind, seed, args.split)
             scene_seconds = time.perf_counter() - start
             views = f"-v{args.views}" if args.views else ""
             # Runs with another inpainter are other runs: the loops keep their completions.
             backend = f"-{inpainter.value}" if method in INPAINTING_METHODS else ""
-            out = args.work / "runs" / f"{kind}-{seed}-{method.value}{backend}-{preset.value}{views}-s{args.seed}"
+            split = split_suffix(args.split)
+            out = args.work / "runs" / f"{kind}-{seed}{split}-{method.value}{backend}-{preset.value}{views}-s{args.seed}"
             manifest = run_reconstruction(
                 scene,
                 out,
@@ -157,5 +166,12 @@ def run(args: argparse.Namespace) -> int:
         mean = mean_of([{k: v for k, v in r.items() if k not in ("scene", "out")} for r in results])
         by_method[method.value] = {"label": ROW_LABELS[method], "mean": mean, "scenes": results}
     print(format_table([(v["label"], v["mean"]) for v in by_method.values()]), file=sys.stderr, flush=True)
-    emit("ablation", by_method, preset=preset.value, views=args.views or 5, scenes=[f"{k}:{s}" for k, s in scenes])
+    emit(
+        "ablation",
+        by_method,
+        preset=preset.value,
+        views=args.views or 5,
+        split=args.split,
+        scenes=[f"{k}:{s}" for k, s in scenes],
+    )
     return 0

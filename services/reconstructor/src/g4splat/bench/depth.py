@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from g4splat.bench._output import emit
-from g4splat.bench.recon import DEFAULT_SCENES, ensure_scene, parse_scenes
+from g4splat.bench.recon import DEFAULT_SCENES, add_split_argument, ensure_split_scene, parse_scenes, split_suffix
 from g4splat.depth_init.config import DepthBackendKind
 from g4splat.errors import UserError
 
@@ -37,6 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--views", type=int, help="training views (default: the scene's split.json, 5)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the stages (default 0)")
     parser.add_argument("--work", type=Path, default=Path("out/bench_depth"), help="scenes and runs folder")
+    add_split_argument(parser)
     parser.set_defaults(func=run)
 
 
@@ -265,7 +266,7 @@ def run(args: argparse.Namespace) -> int:
     results = []
     for kind, seed in scenes:
         label = f"{kind}:{seed}"
-        scene = ensure_scene(args.work / "scenes" / f"{kind}-{seed}", kind, seed)
+        scene = ensure_split_scene(args.work, kind, seed, args.split)
         for backend in backends:
             absent = backend_absent(backend, args.preset)
             if absent:
@@ -273,11 +274,19 @@ def run(args: argparse.Namespace) -> int:
                 continue
             print(f"bench depth: {label} {backend.value}", file=sys.stderr, flush=True)
             views = f"-v{args.views}" if args.views else ""
-            out = args.work / "runs" / f"{kind}-{seed}-{backend.value}-{args.preset}{views}-s{args.seed}"
+            split = split_suffix(args.split)
+            out = args.work / "runs" / f"{kind}-{seed}{split}-{backend.value}-{args.preset}{views}-s{args.seed}"
             manifest = run_front_end(scene, out, backend, args)
             sheet = args.work / "sheets" / f"{out.name}.png"
             results.append(
                 {"scene": label, "backend": backend.value, **scene_backend_result(scene, out, manifest, sheet)}
             )
-    emit("depth", results, preset=args.preset, views=args.views or 5, backends=[b.value for b in backends])
+    emit(
+        "depth",
+        results,
+        preset=args.preset,
+        views=args.views or 5,
+        split=args.split,
+        backends=[b.value for b in backends],
+    )
     return 0

@@ -32,6 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--views", type=int, help="training views (default: the scene's split.json, 5)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the reconstruction (default 0)")
     parser.add_argument("--work", type=Path, default=Path("out/bench_recon"), help="scenes and runs folder")
+    add_split_argument(parser)
     parser.set_defaults(func=run)
 
 
@@ -53,6 +54,52 @@ def parse_scenes(text: str) -> list[tuple[str, int]]:
     if not scenes:
         raise UserError("--scenes lists no scene", code="bad_scenes")
     return scenes
+
+
+SPLITS = ("default", "wide")
+"""`--split`: the scene's split.json, or the wide split (`g4splat.synth.wide_split`)."""
+
+
+def add_split_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--split",
+        choices=SPLITS,
+        default="default",
+        help="training views: the rooms' evenly spaced split.json (default), or 'wide': five views from "
+        "different corners with the least mutual overlap, same test views",
+    )
+
+
+def ensure_split_scene(work: Path, kind: str, seed: int, split: str) -> Path:
+    """The scene folder of `kind:seed` whose split.json is `split`: the generated room itself
+    for 'default'; for 'wide', `<kind>-<seed>-wide/` beside it, linking its images, poses and
+    ground truth, with split-wide.json (written when missing) as split.json."""
+    import shutil
+
+    from g4splat.synth.config import SynthConfig
+    from g4splat.synth.wide_split import WIDE_SPLIT_FILE, write_wide_split
+
+    base = ensure_scene(Path(work) / "scenes" / f"{kind}-{seed}", kind, seed)
+    if split == "default":
+        return base
+    if not (base / WIDE_SPLIT_FILE).exists():
+        write_wide_split(base, SynthConfig().default_train_views)
+    root = Path(work) / "scenes" / f"{kind}-{seed}-{split}"
+    if (root / "scene.json").exists():
+        return root
+    if root.exists():
+        shutil.rmtree(root)
+    root.mkdir(parents=True)
+    for name in ("images", "sparse", "gt"):
+        (root / name).symlink_to((base / name).resolve(), target_is_directory=True)
+    shutil.copyfile(base / WIDE_SPLIT_FILE, root / "split.json")
+    shutil.copyfile(base / "scene.json", root / "scene.json")
+    return root
+
+
+def split_suffix(split: str) -> str:
+    """Run-folder suffix of a split ('' for the default)."""
+    return "" if split == "default" else f"-{split}"
 
 
 def ensure_scene(root: Path, kind: str, seed: int) -> Path:
@@ -108,10 +155,11 @@ def run(args: argparse.Namespace) -> int:
         label = f"{kind}:{seed}"
         print(f"bench recon: {label}", file=sys.stderr, flush=True)
         start = time.perf_counter()
-        scene = ensure_scene(args.work / "scenes" / f"{kind}-{seed}", kind, seed)
+        scene = ensure_split_scene(args.work, kind, seed, args.split)
         scene_seconds = time.perf_counter() - start
         views = f"-v{args.views}" if args.views else ""
-        out = args.work / "runs" / f"{kind}-{seed}-{method.value}-{preset.value}{views}-s{args.seed}"
+        split = split_suffix(args.split)
+        out = args.work / "runs" / f"{kind}-{seed}{split}-{method.value}-{preset.value}{views}-s{args.seed}"
         manifest = run_reconstruction(
             scene,
             out,
@@ -130,6 +178,7 @@ def run(args: argparse.Namespace) -> int:
         method=method.value,
         preset=preset.value,
         views=args.views or 5,
+        split=args.split,
         mean=mean_of([{k: v for k, v in r.items() if k not in ("scene", "out")} for r in results]),
     )
     return 0

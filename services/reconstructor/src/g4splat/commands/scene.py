@@ -28,6 +28,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     synth.add_argument("--views", type=int, default=defaults.views, help="views on the path")
     synth.add_argument("--width", type=int, default=defaults.width)
     synth.add_argument("--height", type=int, default=defaults.height)
+    synth.add_argument(
+        "--split",
+        choices=["default", "wide"],
+        default="default",
+        help="what split.json holds: evenly spaced training views (default) or 'wide', the views of "
+        "split-wide.json (different corners, least mutual overlap; always written)",
+    )
     synth.set_defaults(func=run_synth)
 
     sheet = actions.add_parser("sheet", help="write a contact sheet PNG of a scene's views")
@@ -64,11 +71,17 @@ def run_synth(args: argparse.Namespace) -> int:
     workers = min(os.cpu_count() or 1, 4)
     with tqdm(total=config.views, desc="rendering", unit="view", file=sys.stderr) as bar:
         written = write_scene(args.out, scene, on_view=lambda _: bar.update(1), workers=workers)
+    if args.split == "wide":
+        import shutil
+
+        from g4splat.synth.wide_split import WIDE_SPLIT_FILE
+
+        shutil.copyfile(written.root / WIDE_SPLIT_FILE, written.root / "split.json")
     counts = "/".join(str(n) for n in sorted(scene.splits.train))
     print(
         f"wrote {written.root}: {scene.kind.value} room, seed {scene.seed}, {written.views} views "
         f"{config.width}x{config.height}, {written.pieces} pieces, {written.triangles} triangles, "
-        f"train {counts}, test {len(scene.splits.test)}, nearest surface "
+        f"train {counts} ({args.split} split.json), test {len(scene.splits.test)}, nearest surface "
         f"{written.min_depth_m:.2f} m, {written.seconds:.1f} s"
     )
     return 0

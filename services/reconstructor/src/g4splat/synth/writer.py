@@ -5,6 +5,8 @@
                                          on purpose (ground-truth points would leak into
                                          the benchmark: the pipeline triangulates its own)
     SCENE/split.json split-N.json        nested training sets, one shared test set
+    SCENE/split-wide.json                the default size's widest views of the largest set
+                                         (least mutual overlap; `g4splat.synth.wide_split`)
     SCENE/gt/mesh.ply                    the exact scene mesh, vertex colours = albedo
     SCENE/gt/depth/<stem>.npy            float32 z-depth (metres), 0 = no hit
     SCENE/gt/normals/<stem>.npy          float16 world normals facing the camera [H, W, 3]
@@ -29,6 +31,7 @@ from PIL import Image
 
 from g4splat.synth.generator import SynthScene
 from g4splat.synth.textures import albedo, linear_to_srgb8
+from g4splat.synth.wide_split import write_wide_split
 
 GENERATOR = "g4splat scene synth"
 _MESH_COLOUR_FOOTPRINT_M = 0.05
@@ -168,6 +171,7 @@ def write_scene(
         write_split(root / f"split-{count}.json", Split(train=scene.names(train), test=test))
     default = scene.splits.train[scene.config.default_train_views]
     write_split(root / "split.json", Split(train=scene.names(default), test=test))
+    write_wide_split(root, scene.config.default_train_views)
     _write_mesh(root / "gt" / "mesh.ply", scene)
     atomic_write_json(root / "scene.json", scene_metadata(scene))
     return WrittenScene(
