@@ -61,3 +61,27 @@ def test_pixels_without_a_usable_normal_seed_nothing():
     usable[0, W - 1] = False
     assert len(seeds) == int(usable.sum())
     assert np.all(np.isfinite(seeds.normals))
+
+
+def test_views_the_sparse_points_miss_are_found_and_their_seeds_add_up():
+    from g4splat.train.dense_init import views_without_points
+
+    rng = np.random.default_rng(0)
+    seen = _wall_view(rng, np.array([0.0, 0.0, 0.0]), flip_normals=False)
+    away = TrainView(
+        camera=Camera(
+            K=seen.camera.K,
+            world_to_camera=look_at(np.zeros(3), np.array([0.0, 0.0, -3.0]), np.array([0.0, -1.0, 0.0])),
+            width=W,
+            height=H,
+        ),
+        image=seen.image,
+    )
+    points = np.column_stack([rng.uniform(-0.5, 0.5, 50), rng.uniform(-0.5, 0.5, 50), np.full(50, 3.0)])
+    assert views_without_points([seen, away], points, 30) == [away]
+    assert views_without_points([seen, away], points, 51) == [seen, away]
+    assert views_without_points([seen], np.zeros((0, 3)), 1) == [seen]
+    a = supervision_points([seen], count=100, seed=0)
+    both = a + supervision_points([seen], count=50, seed=1)
+    assert len(both) == len(a) + len(supervision_points([seen], count=50, seed=1))
+    assert np.array_equal(both.xyz[: len(a)], a.xyz)

@@ -21,6 +21,8 @@ _TRAIN_CPU: dict[str, Any] = {
     # the training time: the weight-free charts are wrong where they were interpolated, and
     # the surfels start there.
     "dense_init_points": 0,
+    # Views the sparse points miss (the office: three of five) still start with surfels.
+    "bare_view_init_points": 5_000,
     "sh_increase_interval": 300,
     "densify_from": 150,
     "densify_until": 1000,
@@ -38,6 +40,7 @@ _TRAIN_TEST: dict[str, Any] = {
     "downscale": 8.0,
     "max_surfels": 20_000,
     "dense_init_points": 2_000,
+    "bare_view_init_points": 200,
     "history_interval": 5,
     "sh_increase_interval": 10,
     "densify_from": 5,

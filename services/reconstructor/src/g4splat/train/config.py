@@ -92,6 +92,17 @@ class TrainConfig(BaseModel):
         "besides the sparse points, as MAtCha initialises from its charts; 0 seeds from the sparse "
         "points only (2DGS). Views without supervision depth add none.",
     )
+    bare_view_init_points: int = Field(
+        10_000,
+        ge=0,
+        description="Besides those, surfels seeded from the supervision depth (plane, chart or layout "
+        "depth) of the views that see fewer than `bare_view_min_points` sparse points, so that a view "
+        "structure-from-motion left bare does not start without a surfel (ours, not the paper's: "
+        "its monocular depth and dense initialisation cover every view).",
+    )
+    bare_view_min_points: int = Field(
+        30, ge=0, description="Views with fewer sparse points than this get the seeds above."
+    )
 
     # ---- optimiser (3DGS/2DGS learning rates) -------------------------------------------
     position_lr_init: float = Field(

@@ -33,6 +33,13 @@ class SeedPoints:
     def __len__(self) -> int:
         return len(self.xyz)
 
+    def __add__(self, other: SeedPoints) -> SeedPoints:
+        return SeedPoints(
+            np.concatenate([self.xyz, other.xyz]),
+            np.concatenate([self.rgb, other.rgb]),
+            np.concatenate([self.normals, other.normals]),
+        )
+
 
 def _valid_pixels(view: TrainView) -> np.ndarray:
     depth = view.depth.detach().cpu().numpy().astype(np.float64)
@@ -81,3 +88,20 @@ def supervision_points(views: Sequence[TrainView], count: int, *, seed: int) -> 
         empty = np.zeros((0, 3))
         return SeedPoints(empty, empty, empty)
     return SeedPoints(np.concatenate(xyz), np.clip(np.concatenate(rgb), 0.0, 1.0), np.concatenate(normals))
+
+
+def views_without_points(views: Sequence[TrainView], points: np.ndarray, min_points: int) -> list[TrainView]:
+    """The views in which fewer than `min_points` of the sparse points [N, 3] project (in front
+    of the camera, inside the image): structure-from-motion gives them no surfel to start from."""
+    bare = []
+    for view in views:
+        if len(points):
+            uv, z = view.camera.project(points)
+            inside = (z > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < view.camera.width)
+            inside &= (uv[:, 1] >= 0) & (uv[:, 1] < view.camera.height)
+            count = int(inside.sum())
+        else:
+            count = 0
+        if count < min_points:
+            bare.append(view)
+    return bare

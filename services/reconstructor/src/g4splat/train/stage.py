@@ -68,10 +68,11 @@ def training_views(ctx: JobContext) -> list[TrainView]:
 
 def initial_surfels(ctx: JobContext, views: Sequence[TrainView] = ()) -> SurfelModel:
     """Surfels from the sparse points and, when `views` carry supervision depth, from up to
-    `dense_init_points` pixels of it; on the training device, seeded by the job's seed."""
+    `dense_init_points` pixels of it plus `bare_view_init_points` of the views the sparse
+    points miss; on the training device, seeded by the job's seed."""
     import torch
 
-    from g4splat.train.dense_init import supervision_points
+    from g4splat.train.dense_init import supervision_points, views_without_points
     from g4splat.train.init_from_points import estimate_normals, surfels_from_points
 
     config = ctx.config.train
@@ -79,6 +80,15 @@ def initial_surfels(ctx: JobContext, views: Sequence[TrainView] = ()) -> SurfelM
     cameras = PosedViews.load(ctx.out_dir).train_cameras()
     torch.manual_seed(ctx.seed)
     seeds = supervision_points(views, config.dense_init_points, seed=ctx.seed)
+    bare = views_without_points(views, points.xyz, config.bare_view_min_points) if config.bare_view_init_points else []
+    if bare:
+        bare_seeds = supervision_points(bare, config.bare_view_init_points, seed=ctx.seed + 1)
+        if len(bare_seeds):
+            ctx.note(
+                f"{len(bare_seeds)} surfels seeded from the supervision depth of {len(bare)} views with fewer "
+                f"than {config.bare_view_min_points} sparse points ({', '.join(v.name for v in bare)})"
+            )
+            seeds = seeds + bare_seeds
     xyz, rgb = points.xyz, points.rgb.astype(np.float64) / 255.0
     normals = None
     if len(seeds):
