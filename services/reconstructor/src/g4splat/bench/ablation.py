@@ -79,7 +79,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=Path("out/bench_recon"),
         help="scenes and runs folder (default: bench recon's, so finished runs are shared)",
     )
+    add_split_argument(parser)
+    parser.add_argument(
+        "--no-observed-limit",
+        dest="observed_limit",
+        action="store_false",
+        help="leave out the observed-limit row (the training views' ground-truth depth fused and evaluated)",
+    )
     parser.set_defaults(func=run)
+
+
+def observed_limit_row(args: argparse.Namespace, scenes: list[tuple[str, int]], preset: Preset) -> dict[str, Any]:
+    """The observed-limit row (`g4splat.bench.observed_limit`) over `scenes`, beside the methods."""
+    from g4splat.bench.observed_limit import ROW_LABEL, observed_limit_run
+    from g4splat.bench.recon import MESH_KEYS
+    from g4splat.pipeline.reconstruct import job_config
+
+    config = job_config(preset, views=args.views)
+    results = []
+    for kind, seed in scenes:
+        scene = ensure_split_scene(args.work, kind, seed, args.split)
+        print(f"bench ablation: observed limit on {kind}:{seed}", file=sys.stderr, flush=True)
+        out = args.work / "runs" / f"{kind}-{seed}{split_suffix(args.split)}-observed-{preset.value}-s{args.seed}"
+        metrics = observed_limit_run(scene, out, config, args.seed)
+        result: dict[str, Any] = {"scene": f"{kind}:{seed}", "out": str(out)}
+        for protocol, mesh in (metrics.get("mesh") or {}).items():
+            for key in MESH_KEYS:
+                result[f"{protocol}.{key}"] = (mesh or {}).get(key)
+        results.append(result)
+    mean = mean_of([{k: v for k, v in r.items() if k not in ("scene", "out")} for r in results])
+    return {"label": ROW_LABEL, "mean": mean, "scenes": results}
 
 
 def parse_methods(text: str) -> list[Method]:
@@ -165,6 +194,8 @@ def run(args: argparse.Namespace) -> int:
             results.append(result)
         mean = mean_of([{k: v for k, v in r.items() if k not in ("scene", "out")} for r in results])
         by_method[method.value] = {"label": ROW_LABELS[method], "mean": mean, "scenes": results}
+    if args.observed_limit:
+        by_method["observed_limit"] = observed_limit_row(args, scenes, preset)
     print(format_table([(v["label"], v["mean"]) for v in by_method.values()]), file=sys.stderr, flush=True)
     emit(
         "ablation",
