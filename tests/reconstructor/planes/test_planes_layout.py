@@ -142,7 +142,7 @@ def test_layout_fills_only_unsupervised_pixels_of_regions_the_view_does_not_refu
     assert not layout[:, 30:].any()  # unchecked needs min_unchecked_confidence
     assert np.allclose(merged.depth[layout], 2.0) and np.allclose(merged.normals[layout], [0, 0, -1])
     assert (merged.source[:10, :30] == DepthSource.CHART).all() and np.allclose(merged.depth[:10, :30], 2.0)
-    confidence[:, 30:] = 0.7
+    confidence[:, 30:] = 0.8
     merged = with_layout(depth, _layout(layout_depth, confidence), regions, config)
     assert (merged.source[:, 30:] == DepthSource.LAYOUT).all()
 
@@ -157,3 +157,12 @@ def test_checked_regions_need_enough_pixels():
     confirmed, refuted = checked_regions(layout, reference, regions, 0.1)
     assert not confirmed[:, : W // 2].any() and not refuted[:, : W // 2].any()
     assert refuted[:, W // 2 :].all() and not confirmed.any()
+
+
+def test_the_floor_is_the_lowest_level_not_the_table_tops():
+    from g4splat.planes.layout_views import lowest_level
+
+    rng = np.random.default_rng(0)
+    heights = np.concatenate([rng.normal(0.0, 0.005, 300), rng.normal(0.72, 0.005, 900), rng.uniform(-0.6, -0.2, 20)])
+    assert lowest_level(heights, 0.03) == pytest.approx(0.0, abs=0.01)
+    assert lowest_level(heights[:100], 0.03) is None

@@ -52,6 +52,13 @@ class LayoutConfig(BaseModel):
         description="Unswept gaps up to this many pixels wide between pixels of one orientation take "
         "it (the dark lines of tiles and panels, which LSD splits at every crossing).",
     )
+    superpixel_scale: float = Field(
+        150.0,
+        gt=0.0,
+        description="Felzenszwalb's k of the layout's superpixels (colour only, unit weight): finer than "
+        "the planes' (scale 500, colour weight 0.2), whose segments hold whole walls and, on a view "
+        "without depth, often the whole image.",
+    )
     min_labelled: float = Field(
         0.2,
         ge=0.0,
@@ -139,8 +146,10 @@ class LayoutConfig(BaseModel):
         "superpixels whose measured or plane depth confirms the layout ...",
     )
     min_unchecked_confidence: float = Field(
-        0.6,
+        0.75,
         ge=0.0,
         le=1.0,
-        description="... and below this on superpixels with nothing to check the layout against.",
+        description="... and below this on superpixels with nothing to check the layout against (on "
+        "the office's view without any depth, pixels at 0.6 were 100 % off: wall pieces placed by "
+        "a table top taken for floor).",
     )

@@ -92,8 +92,9 @@ def room_heights(
 
     The floor is the lowest fitted horizontal global plane below every camera with at least
     `min_floor_area_m2`, the ceiling the highest above every camera; without such a plane,
-    the median height of the measured pixels the layout labels floor (or ceiling), when
-    there are enough of them below (above) every camera; without those, the floor is the
+    the lowest level (`lowest_level`) of the measured pixels the layout labels floor (the
+    highest of those it labels ceiling), when there are enough of them below (above) every
+    camera; without those, the floor is the
     cameras' median height less `assumed_camera_height_m` (lower confidence).
 
     Args:
@@ -116,20 +117,41 @@ def room_heights(
     ceiling = max(ceilings) if ceilings else None
     if ceiling is None and measured_ceiling is not None:
         above = measured_ceiling[measured_ceiling > heights_up.max()]
-        if len(above) >= MIN_HEIGHT_SAMPLES:
-            ceiling = float(np.median(above))
+        highest = lowest_level(-above, HEIGHT_BIN_M * unit_scale)
+        ceiling = None if highest is None else -highest
     if floors:
         return RoomHeights(min(floors), ceiling, 1.0), "global planes"
     if measured_floor is not None:
         below = measured_floor[measured_floor < heights_up.min()]
-        if len(below) >= MIN_HEIGHT_SAMPLES:
-            return RoomHeights(float(np.median(below)), ceiling, config.measured_floor_confidence), "measured floor pixels"
+        lowest = lowest_level(below, HEIGHT_BIN_M * unit_scale)
+        if lowest is not None:
+            return RoomHeights(lowest, ceiling, config.measured_floor_confidence), "measured floor pixels"
     assumed = float(np.median(heights_up)) - config.assumed_camera_height_m * unit_scale
     return RoomHeights(assumed, ceiling, config.assumed_floor_confidence), "camera heights"
 
 
 MIN_HEIGHT_SAMPLES = 200
 """Measured floor (or ceiling) pixels needed for a height from them."""
+
+
+HEIGHT_BIN_M = 0.03
+"""Metres; measured floor heights are histogrammed in bins this wide."""
+
+
+def lowest_level(heights: np.ndarray, bin_width: float) -> float | None:
+    """The lowest well-supported level of `heights` [N]: the median of the samples within one bin
+    of the lowest histogram bin holding at least a quarter of the fullest bin's samples (and
+    MIN_HEIGHT_SAMPLES / 4). The floor is the lowest horizontal surface, and table tops, seats
+    and beds, which a single view labels floor too, lie above it; None with too few samples.
+    """
+    if len(heights) < MIN_HEIGHT_SAMPLES:
+        return None
+    edges = np.arange(heights.min(), heights.max() + 2 * bin_width, bin_width)
+    counts, edges = np.histogram(heights, bins=edges)
+    enough = np.flatnonzero(counts >= max(0.25 * counts.max(), MIN_HEIGHT_SAMPLES / 4))
+    centre = 0.5 * (edges[enough[0]] + edges[enough[0] + 1])
+    near = heights[np.abs(heights - centre) <= bin_width]
+    return float(np.median(near))
 
 
 def measured_heights(
@@ -165,10 +187,14 @@ def snap_planes(planes: ScenePlanes, up: np.ndarray) -> tuple[SnapPlane, ...]:
 
 
 def view_regions(view: PlaneView, config: PlanesConfig) -> np.ndarray:
-    """[H, W] superpixel ids of a view (the planes' superpixel segmentation; every pixel in one)."""
+    """[H, W] superpixel ids of a view (every pixel in one): the planes' superpixel segmenter on
+    colour alone, at the layout's finer scale."""
     from g4splat.planes.segmentation import SuperpixelSegmenter
 
-    masks = SuperpixelSegmenter(config.superpixel).segment(view.image, view.normals)
+    superpixel = config.superpixel.model_copy(
+        update={"scale": config.layout.superpixel_scale, "colour_weight": 1.0, "normal_weight": 0.0}
+    )
+    masks = SuperpixelSegmenter(superpixel).segment(view.image, view.normals)
     return np.argmax(masks, axis=0)
 
 
