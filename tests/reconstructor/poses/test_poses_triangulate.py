@@ -65,3 +65,21 @@ def test_bad_inputs_are_refused(room_views, tmp_path):
     distorted = replace(room_views[1], camera=replace(room_views[1].camera, distortion=Distortion(k1=0.1)))
     with pytest.raises(ValueError, match="distortion"):
         triangulate_known_poses([room_views[0], distorted], tmp_path, TriangulationConfig())
+
+
+def test_the_wide_baseline_retry_settings_triangulate_accurate_points(room_views, tmp_path):
+    from g4splat.poses.config import WideBaselineConfig
+
+    wide = WideBaselineConfig()
+    config = TriangulationConfig(
+        num_threads=1,
+        max_image_size=320,
+        max_num_features=wide.max_num_features,
+        peak_threshold=wide.peak_threshold,
+        min_num_inliers=wide.min_num_inliers,
+        guided_matching=True,
+    )
+    plain = triangulate_known_poses(room_views[:3], tmp_path / "plain", TriangulationConfig(num_threads=1, max_image_size=320), seed=1)
+    result = triangulate_known_poses(room_views[:3], tmp_path / "wide", config, seed=1)
+    assert len(result.points) >= len(plain.points) > 50
+    assert np.median(room.distance_to_surface(result.points.xyz)) < 0.02

@@ -64,6 +64,7 @@ def matching_options(pycolmap: Any, config: FeatureMatchingConfig, seed: int) ->
     matching = pycolmap.FeatureMatchingOptions()
     matching.num_threads = config.num_threads
     matching.sift.max_ratio = config.max_ratio
+    matching.guided_matching = config.guided_matching
     verification = pycolmap.TwoViewGeometryOptions()
     verification.min_num_inliers = config.min_num_inliers
     verification.ransac.random_seed = seed

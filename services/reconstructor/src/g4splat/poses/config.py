@@ -29,11 +29,33 @@ class FeatureMatchingConfig(BaseModel):
     max_ratio: float = Field(0.8, gt=0, le=1, description="Lowe ratio test threshold (COLMAP: 0.8).")
     min_num_inliers: int = Field(15, ge=4, description="Inlier matches for a verified pair (COLMAP: 15).")
     num_threads: int = Field(-1, description="Threads for extraction and matching (-1: all cores).")
+    guided_matching: bool = Field(
+        False,
+        description="After a pair's two-view geometry is verified, match again along its epipolar lines "
+        "(COLMAP's guided matching; COLMAP: false).",
+    )
+
+
+class WideBaselineConfig(BaseModel):
+    """The second try of triangulation when the first leaves too few points: more features, a
+    lower detection threshold, fewer inliers per pair and epipolar-guided matching, so that
+    training views from different corners of a room (little overlap, wide baselines) still give
+    points. Ours; the paper's captures overlap."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    enabled: bool = Field(True, description="Retry when the first try leaves fewer than poses.min_points.")
+    max_num_features: int = Field(16384, ge=64, description="SIFT features per image on the retry.")
+    peak_threshold: float = Field(0.004, gt=0, description="SIFT peak threshold on the retry.")
+    min_num_inliers: int = Field(10, ge=4, description="Inlier matches for a verified pair on the retry.")
 
 
 class TriangulationConfig(FeatureMatchingConfig):
-    """Point triangulation with fixed poses, after exhaustive matching."""
+    """Point triangulation with fixed poses, after exhaustive matching (every pair)."""
 
+    wide_baseline: WideBaselineConfig = Field(
+        default_factory=WideBaselineConfig, description="The retry when too few points triangulate."
+    )
     max_reprojection_error: float = Field(
         4.0, gt=0, description="Pixels; observations above it are filtered out (COLMAP mapper: 4)."
     )

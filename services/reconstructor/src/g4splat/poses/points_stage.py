@@ -29,10 +29,32 @@ class SparsePointsStage:
             ctx.note("initial points from the scene's points3D (made from all its images, not only the training ones)")
         else:
             ctx.report(0.0, f"triangulating {len(views.train)} training views")
-            result = triangulate_known_poses(
-                views.train, ctx.stage_dir(self.name) / "colmap", config.triangulation, seed=ctx.seed
-            )
+            triangulation = config.triangulation
+            result = triangulate_known_poses(views.train, ctx.stage_dir(self.name) / "colmap", triangulation, seed=ctx.seed)
+            wide = triangulation.wide_baseline
+            if len(result.points) < config.min_points and wide.enabled:
+                ctx.report(0.5, "too few points: wide-baseline matching")
+                retry = triangulation.model_copy(
+                    update={
+                        "max_num_features": wide.max_num_features,
+                        "peak_threshold": wide.peak_threshold,
+                        "min_num_inliers": wide.min_num_inliers,
+                        "guided_matching": True,
+                    }
+                )
+                second = triangulate_known_poses(views.train, ctx.stage_dir(self.name) / "colmap-wide", retry, seed=ctx.seed)
+                ctx.note(
+                    f"{len(result.points)} points triangulated, fewer than {config.min_points}: wide-baseline "
+                    f"matching ({wide.max_num_features} features, guided) gave {len(second.points)}"
+                )
+                if len(second.points) > len(result.points):
+                    result = second
             points, source, extra = result.points, "triangulated", result.summary()
+            per_view = {name: len(ids) for name, ids in result.observations.items()}
+            extra["points_per_view"] = {v.name: per_view.get(v.name, 0) for v in views.train}
+            bare = [name for name, count in extra["points_per_view"].items() if count == 0]
+            if bare:
+                ctx.note(f"{len(bare)} training views observe no sparse point: {', '.join(bare)}")
         if len(points) < config.min_points:
             raise UserError(
                 f"too few initial points: {len(points)} {source} (need {config.min_points}); the "
