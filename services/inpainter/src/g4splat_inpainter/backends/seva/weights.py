@@ -1,0 +1,249 @@
+"""The SEVA weights folder (``<weights_dir>/seva/``): what it holds, checking it, tiny models.
+
+Layout, as the published parts come:
+
+- ``model.safetensors``: the UNet (stabilityai/stable-virtual-camera on Hugging Face, file
+  ``model.safetensors`` for v1.0 or ``modelv1.1.safetensors`` for v1.1, which is also read),
+  loaded with strict key matching. Stability AI Non-Commercial License.
+- ``vae/``: the SD-2.1 VAE as a diffusers folder (``config.json``,
+  ``diffusion_pytorch_model.safetensors``; stabilityai/stable-diffusion-2-1-base, ``vae/``).
+- ``image_encoder/``: OpenCLIP ViT-H/14 (laion2b_s32b_b79k) as a transformers folder
+  (``config.json``, ``model.safetensors``), e.g. laion/CLIP-ViT-H-14-laion2B-s32B-b79K or the
+  ``image_encoder/`` of stabilityai/stable-video-diffusion-img2vid; loaded as
+  ``CLIPVisionModelWithProjection`` (a full CLIPModel file loads too; its text tower is unused).
+- ``unet_config.json`` (optional): a non-published UNet shape (`SevaUNetConfig`), written for
+  tiny test models.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from g4splat_inpainter.backends.seva.config import UNET_CONFIG_FILE, SevaUNetConfig
+from g4splat_inpainter.backends.seva.unet import SevaUNet
+
+UNET_FILES = ("model.safetensors", "modelv1.1.safetensors")
+VAE_DIR = "vae"
+VAE_WEIGHTS = "diffusion_pytorch_model.safetensors"
+IMAGE_ENCODER_DIR = "image_encoder"
+IMAGE_ENCODER_WEIGHTS = "model.safetensors"
+
+SD21_VAE_CONFIG: dict[str, Any] = {
+    "in_channels": 3,
+    "out_channels": 3,
+    "down_block_types": ["DownEncoderBlock2D"] * 4,
+    "up_block_types": ["UpDecoderBlock2D"] * 4,
+    "block_out_channels": [128, 256, 512, 512],
+    "layers_per_block": 2,
+    "act_fn": "silu",
+    "latent_channels": 4,
+    "norm_num_groups": 32,
+    "sample_size": 768,
+    "scaling_factor": 0.18215,
+}
+TINY_VAE_CONFIG: dict[str, Any] = {
+    **SD21_VAE_CONFIG,
+    "block_out_channels": [8, 8, 16, 16],
+    "layers_per_block": 1,
+    "norm_num_groups": 8,
+    "sample_size": 64,
+}
+VIT_H14_CONFIG: dict[str, Any] = {
+    "hidden_size": 1280,
+    "intermediate_size": 5120,
+    "num_hidden_layers": 32,
+    "num_attention_heads": 16,
+    "patch_size": 14,
+    "image_size": 224,
+    "projection_dim": 1024,
+    "hidden_act": "gelu",
+    "layer_norm_eps": 1e-5,
+}
+TINY_VIT_CONFIG: dict[str, Any] = {
+    **VIT_H14_CONFIG,
+    "hidden_size": 32,
+    "intermediate_size": 64,
+    "num_hidden_layers": 2,
+    "num_attention_heads": 2,
+    "projection_dim": 32,
+}
+SIZES = ("tiny", "full")
+
+
+def unet_file(folder: Path) -> Path | None:
+    """The UNet checkpoint in `folder` (``model.safetensors`` first), or None."""
+    return next((Path(folder) / n for n in UNET_FILES if (Path(folder) / n).is_file()), None)
+
+
+def expected_unet_shapes(config: SevaUNetConfig) -> dict[str, tuple[int, ...]]:
+    """Key -> shape of the UNet's state dict, built on the meta device (no memory)."""
+    with torch.device("meta"):
+        model = SevaUNet(config)
+    return {k: tuple(v.shape) for k, v in model.state_dict().items()}
+
+
+def _stored_shapes(path: Path) -> dict[str, tuple[int, ...]]:
+    from safetensors import safe_open
+
+    with safe_open(str(path), framework="pt") as f:
+        return {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}
+
+
+def _compare(path: Path, stored: dict, expected: dict, extra_allowed: bool = False) -> list[str]:
+    problems = []
+    for key in sorted(set(expected) - set(stored)):
+        problems.append(f"{path}: missing tensor {key!r} (expected shape {list(expected[key])})")
+    if not extra_allowed:
+        for key in sorted(set(stored) - set(expected)):
+            problems.append(f"{path}: unexpected tensor {key!r} (shape {list(stored[key])})")
+    for key in sorted(set(stored) & set(expected)):
+        if tuple(stored[key]) != tuple(expected[key]):
+            problems.append(
+                f"{path}: tensor {key!r} has shape {list(stored[key])}, expected {list(expected[key])}"
+            )
+    return problems
+
+
+def _read_config(path: Path, problems: list[str]) -> dict | None:
+    if not path.is_file():
+        problems.append(f"{path}: missing")
+        return None
+    try:
+        return json.loads(path.read_text())
+    except ValueError as exc:
+        problems.append(f"{path}: not JSON ({exc})")
+        return None
+
+
+def _vae_on_meta(config: dict) -> Any:
+    from diffusers import AutoencoderKL
+
+    with torch.device("meta"):
+        return AutoencoderKL.from_config(config)
+
+
+def _image_encoder_on_meta(config: dict) -> Any:
+    from transformers import CLIPVisionConfig, CLIPVisionModelWithProjection
+
+    vision = config.get("vision_config", config)
+    with torch.device("meta"):
+        return CLIPVisionModelWithProjection(CLIPVisionConfig(**vision))
+
+
+def check_weights(folder: Path) -> list[str]:
+    """Every problem of a SEVA weights folder, each naming the file and the tensor; [] = usable."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return [f"{folder}: no such folder (it should hold model.safetensors, vae/ and image_encoder/)"]
+    problems: list[str] = []
+    try:
+        unet_config = SevaUNetConfig.for_folder(folder)
+    except ValueError as exc:
+        return [str(exc)]
+    path = unet_file(folder)
+    if path is None:
+        problems.append(f"{folder / UNET_FILES[0]}: missing (the SEVA UNet checkpoint)")
+    else:
+        problems += _compare(path, _stored_shapes(path), expected_unet_shapes(unet_config))
+
+    vae_config = _read_config(folder / VAE_DIR / "config.json", problems)
+    if vae_config is not None:
+        vae = _vae_on_meta(vae_config)
+        if int(vae.config.latent_channels) != unet_config.out_channels:
+            problems.append(
+                f"{folder / VAE_DIR / 'config.json'}: latent_channels {vae.config.latent_channels} but the "
+                f"UNet generates {unet_config.out_channels}"
+            )
+        weights = folder / VAE_DIR / VAE_WEIGHTS
+        if not weights.is_file():
+            problems.append(f"{weights}: missing")
+        else:
+            expected = {k: tuple(v.shape) for k, v in vae.state_dict().items()}
+            problems += _compare(weights, _stored_shapes(weights), expected)
+
+    encoder_config = _read_config(folder / IMAGE_ENCODER_DIR / "config.json", problems)
+    if encoder_config is not None:
+        encoder = _image_encoder_on_meta(encoder_config)
+        if int(encoder.config.projection_dim) != unet_config.context_dim:
+            problems.append(
+                f"{folder / IMAGE_ENCODER_DIR / 'config.json'}: projection_dim {encoder.config.projection_dim} "
+                f"but the UNet's context_dim is {unet_config.context_dim}"
+            )
+        weights = folder / IMAGE_ENCODER_DIR / IMAGE_ENCODER_WEIGHTS
+        if not weights.is_file():
+            problems.append(f"{weights}: missing")
+        else:
+            expected = {k: tuple(v.shape) for k, v in encoder.state_dict().items() if "position_ids" not in k}
+            problems += _compare(weights, _stored_shapes(weights), expected, extra_allowed=True)
+    return problems
+
+
+def load_models(folder: Path) -> tuple[SevaUNet, Any, Any]:
+    """(UNet, VAE, image encoder) from a folder that passed `check_weights`, on the CPU."""
+    from diffusers import AutoencoderKL
+    from safetensors.torch import load_file
+    from transformers import CLIPVisionModelWithProjection
+
+    folder = Path(folder)
+    with torch.device("meta"):
+        unet = SevaUNet(SevaUNetConfig.for_folder(folder))
+    unet.load_state_dict(load_file(str(unet_file(folder))), strict=True, assign=True)
+    vae = AutoencoderKL.from_pretrained(folder / VAE_DIR)
+    encoder = CLIPVisionModelWithProjection.from_pretrained(folder / IMAGE_ENCODER_DIR)
+    return unet, vae, encoder
+
+
+def random_state_dict(shapes: dict[str, tuple[int, ...]], seed: int) -> dict[str, torch.Tensor]:
+    """Random tensors for `shapes` that depend only on the key names, shapes and seed (not on
+    how the modules are built): weights ~ N(0, 1/fan_in), norm scales ~ 1, biases small."""
+    generator = torch.Generator().manual_seed(seed)
+    state = {}
+    for key in sorted(shapes):
+        shape = shapes[key]
+        noise = torch.randn(shape, generator=generator)
+        if key.endswith("bias"):
+            state[key] = 0.02 * noise
+        elif len(shape) == 1:
+            state[key] = 1.0 + 0.1 * noise
+        else:
+            fan_in = int(torch.Size(shape[1:]).numel())
+            state[key] = noise / fan_in**0.5
+    return state
+
+
+def random_models(size: str, seed: int = 0) -> tuple[SevaUNet, Any, Any]:
+    """(UNet, VAE, image encoder) with random weights at size "tiny" or "full"."""
+    if size not in SIZES:
+        raise ValueError(f"size must be one of {SIZES}, got {size!r}")
+    from diffusers import AutoencoderKL
+    from transformers import CLIPVisionConfig, CLIPVisionModelWithProjection
+
+    config = SevaUNetConfig.tiny() if size == "tiny" else SevaUNetConfig()
+    unet = SevaUNet(config)
+    unet.load_state_dict(random_state_dict(expected_unet_shapes(config), seed))
+    torch.manual_seed(seed)
+    vae = AutoencoderKL.from_config(TINY_VAE_CONFIG if size == "tiny" else SD21_VAE_CONFIG)
+    encoder = CLIPVisionModelWithProjection(CLIPVisionConfig(**(TINY_VIT_CONFIG if size == "tiny" else VIT_H14_CONFIG)))
+    return unet, vae, encoder
+
+
+def write_tiny_weights(folder: Path, seed: int = 0) -> None:
+    """A tiny random SEVA in the published layout (plus `unet_config.json` for its shape)."""
+    from safetensors.torch import save_file
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    unet, vae, encoder = random_models("tiny", seed)
+    partial = folder / f".{UNET_FILES[0]}.partial"
+    save_file({k: v.contiguous() for k, v in unet.state_dict().items()}, str(partial))
+    partial.replace(folder / UNET_FILES[0])
+    unet.config.save(folder)
+    vae.save_pretrained(folder / VAE_DIR, safe_serialization=True)
+    encoder.save_pretrained(folder / IMAGE_ENCODER_DIR, safe_serialization=True)
+
+
+__all__ = ["UNET_CONFIG_FILE", "check_weights", "load_models", "random_models", "write_tiny_weights"]
