@@ -14,7 +14,7 @@ from g4splat_shared.inpaint_protocol import (
     TargetView,
 )
 
-from g4splat_inpainter.backends import BackendUnavailable, load_backend
+from g4splat_inpainter.backends import DIFFUSION_PACKAGES, BackendUnavailable, load_backend
 from g4splat_inpainter.backends.mock import mock_fill
 
 
@@ -50,7 +50,7 @@ def test_mock_keeps_seen_pixels_and_fills_holes_with_its_pattern():
     renders = tuple(rng.integers(0, 256, (24, 32, 3), dtype=np.uint8) for _ in range(2))
     seen = (_hole_mask(24, 32), np.zeros((24, 32), dtype=bool))
     images = InpaintImages(references=(), targets=renders, seen=seen)
-    out = load_backend(InpainterBackend.MOCK, None, "cpu").inpaint(_request(InpainterBackend.MOCK, 7, 2), images)
+    out = load_backend(InpainterBackend.MOCK, None).inpaint(_request(InpainterBackend.MOCK, 7, 2), images)
 
     assert len(out) == 2
     for index, (image, render, mask) in enumerate(zip(out, renders, seen)):
@@ -70,7 +70,7 @@ def test_opencv_fills_a_hole_in_a_flat_image_with_its_colour():
     render = np.full((24, 32, 3), (40, 120, 200), dtype=np.uint8)
     seen = _hole_mask(24, 32)
     render[~seen] = 0
-    out = load_backend(InpainterBackend.OPENCV, None, "cpu").inpaint(
+    out = load_backend(InpainterBackend.OPENCV, None).inpaint(
         _request(InpainterBackend.OPENCV, 0, 1), InpaintImages(references=(), targets=(render,), seen=(seen,))
     )[0]
     np.testing.assert_array_equal(out[seen], render[seen])
@@ -84,7 +84,7 @@ def test_opencv_fill_follows_a_ramp_across_the_hole():
     seen = _hole_mask(24, 32)
     render[~seen] = 255
     radius = 5
-    out = load_backend(InpainterBackend.OPENCV, None, "cpu").inpaint(
+    out = load_backend(InpainterBackend.OPENCV, None).inpaint(
         _request(InpainterBackend.OPENCV, 0, 1, opencv_radius_px=float(radius)),
         InpaintImages(references=(), targets=(render,), seen=(seen,)),
     )[0]
@@ -95,9 +95,7 @@ def test_opencv_fill_follows_a_ramp_across_the_hole():
     assert (hole[:, -1] > hole[:, 0]).all()
 
 
-@pytest.mark.parametrize("backend", [InpainterBackend.SEE3D, InpainterBackend.VIEWCRAFTER, InpainterBackend.SEVA])
-def test_diffusion_backends_are_refused_naming_the_missing_weights_folder(tmp_path, backend):
-    with pytest.raises(BackendUnavailable, match=str(tmp_path / backend.value)):
-        load_backend(backend, tmp_path, "cpu")
-    with pytest.raises(BackendUnavailable, match="G4SPLAT_WEIGHTS_DIR"):
-        load_backend(backend, None, "cpu")
+@pytest.mark.parametrize("backend", list(DIFFUSION_PACKAGES))
+def test_diffusion_backends_without_a_weights_folder_are_refused_by_name(backend):
+    with pytest.raises(BackendUnavailable, match=backend.value):
+        load_backend(backend, None)

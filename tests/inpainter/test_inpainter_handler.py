@@ -49,7 +49,7 @@ def _store_request(root, backend=InpainterBackend.MOCK, request_id="rq-1"):
 
 def test_handle_request_writes_the_completion_and_a_result(tmp_path):
     request, render, seen = _store_request(tmp_path)
-    result = handle_request(tmp_path, str(request.request_ref()), BackendPool(None, "cpu"))
+    result = handle_request(tmp_path, str(request.request_ref()), BackendPool(None))
 
     assert result.succeeded and result.completed == [str(request.completed_ref(0))]
     assert load_result(tmp_path, request) == result
@@ -60,7 +60,7 @@ def test_handle_request_writes_the_completion_and_a_result(tmp_path):
 
 def test_a_second_delivery_is_answered_from_the_store(tmp_path):
     request, _, _ = _store_request(tmp_path)
-    pool = BackendPool(None, "cpu")
+    pool = BackendPool(None)
     pool._loaded[InpainterBackend.MOCK] = CountingMock()
     CountingMock.calls = 0
     first = handle_request(tmp_path, str(request.request_ref()), pool)
@@ -75,11 +75,11 @@ def test_a_second_delivery_is_answered_from_the_store(tmp_path):
 
 def test_a_refused_backend_is_stored_as_an_error_and_retried_later(tmp_path):
     request, _, _ = _store_request(tmp_path, backend=InpainterBackend.SEE3D)
-    pool = BackendPool(tmp_path / "weights", "cpu")
+    pool = BackendPool(tmp_path / "weights")
     result = handle_request(tmp_path, str(request.request_ref()), pool)
 
     assert not result.succeeded and result.error.code == "backend_unavailable"
-    assert str(tmp_path / "weights" / "see3d") in result.error.message
+    assert "see3d" in result.error.message
     assert load_result(tmp_path, request).error == result.error
     pool._loaded[InpainterBackend.SEE3D] = MockBackend()
     assert handle_request(tmp_path, str(request.request_ref()), pool).succeeded

@@ -30,6 +30,7 @@ class InpainterBackend(str, Enum):
     SEE3D = "see3d"
     VIEWCRAFTER = "viewcrafter"
     SEVA = "seva"
+    DIFFUSERS = "diffusers"
 
 
 class StageStatus(str, Enum):

@@ -20,6 +20,7 @@ from g4splat_shared.inpaint_protocol import (
 )
 
 from g4splat_inpainter.backends import BackendUnavailable, InpaintBackend, load_backend
+from g4splat_inpainter.runtime import RuntimeOptions
 
 log = logging.getLogger(__name__)
 
@@ -27,9 +28,9 @@ log = logging.getLogger(__name__)
 class BackendPool:
     """The backends a process has loaded, each loaded once and kept."""
 
-    def __init__(self, weights_dir: Path | None, device: str) -> None:
+    def __init__(self, weights_dir: Path | None, runtime: RuntimeOptions | None = None) -> None:
         self.weights_dir = weights_dir
-        self.device = device
+        self.runtime = runtime or RuntimeOptions()
         self._loaded: dict[InpainterBackend, InpaintBackend] = {}
 
     def get(self, backend: InpainterBackend) -> tuple[InpaintBackend, float]:
@@ -37,7 +38,7 @@ class BackendPool:
         if backend in self._loaded:
             return self._loaded[backend], 0.0
         start = time.perf_counter()
-        instance = load_backend(backend, self.weights_dir, self.device)
+        instance = load_backend(backend, self.weights_dir, self.runtime)
         self._loaded[backend] = instance
         return instance, time.perf_counter() - start
 

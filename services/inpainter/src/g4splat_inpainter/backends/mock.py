@@ -8,6 +8,8 @@ import numpy as np
 from g4splat_shared.enums import InpainterBackend
 from g4splat_shared.inpaint_protocol import InpaintImages, InpaintRequest
 
+from g4splat_inpainter.runtime import RuntimeOptions
+
 
 def mock_fill(seed: int, index: int, height: int, width: int) -> np.ndarray:
     """The pattern the mock paints into target `index` of a request with `seed`.
@@ -27,7 +29,7 @@ def mock_fill(seed: int, index: int, height: int, width: int) -> np.ndarray:
 class MockBackend:
     name = InpainterBackend.MOCK
 
-    def load(self, weights_dir: Path | None, device: str) -> None:
+    def load(self, weights_dir: Path | None, runtime: RuntimeOptions) -> None:
         """Nothing to load."""
 
     def inpaint(self, request: InpaintRequest, images: InpaintImages) -> list[np.ndarray]:

@@ -10,6 +10,7 @@ from g4splat_shared.enums import InpainterBackend
 from g4splat_shared.inpaint_protocol import InpaintImages, InpaintRequest
 
 from g4splat_inpainter.backends.base import BackendUnavailable
+from g4splat_inpainter.runtime import RuntimeOptions
 
 
 class OpenCVTeleaBackend:
@@ -20,7 +21,7 @@ class OpenCVTeleaBackend:
     def __init__(self) -> None:
         self._cv2: ModuleType | None = None
 
-    def load(self, weights_dir: Path | None, device: str) -> None:
+    def load(self, weights_dir: Path | None, runtime: RuntimeOptions) -> None:
         try:
             import cv2
         except ImportError as exc:

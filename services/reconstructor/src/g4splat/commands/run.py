@@ -5,13 +5,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from g4splat_shared.enums import InpainterBackend, Method, Preset
 
 from g4splat.errors import UserError
 from g4splat.render import RasterBackend
+
+if TYPE_CHECKING:
+    from g4splat.pipeline.manifest import Manifest
+
+WEIGHTS_ENV = "G4SPLAT_WEIGHTS_DIR"
+# Config sections whose models read `<weights_dir>/<model>/`.
+WEIGHTED_SECTIONS = ("depth_init", "planes", "eval")
 
 OUTPUTS = (
     "mesh.ply",
@@ -58,6 +66,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=[b.value for b in InpainterBackend],
         help="generative backend (methods that inpaint)",
     )
+    parser.add_argument(
+        "--weights-dir",
+        type=Path,
+        metavar="W",
+        help="folder of model weights: <W>/<inpainter>/ for the diffusion inpainters (see `g4splat weights`), "
+        "<W>/depth_anything_v2/, <W>/sam/, <W>/lpips_vgg/ (default: $G4SPLAT_WEIGHTS_DIR)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of every random stage (default 0)")
     parser.add_argument(
         "--backend",
@@ -97,9 +112,8 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from g4splat.pipeline.cli_progress import TqdmProgress
-    from g4splat.pipeline.context import SilentProgress
-    from g4splat.pipeline.reconstruct import default_device, run_reconstruction
+    from g4splat.inpaint.client import local_inpaint_client
+    from g4splat.pipeline.reconstruct import default_device
 
     try:
         method = Method(args.method)
@@ -117,17 +131,12 @@ def run(args: argparse.Namespace) -> int:
         if args.backend == RasterBackend.GSPLAT.value and default_device() != "cuda":
             raise UserError("--backend gsplat needs a CUDA GPU; use cpu or torch", code="no_gpu")
         overrides.setdefault("raster", {})["backend"] = args.backend
-    manifest = run_reconstruction(
-        args.input,
-        args.out,
-        method=method,
-        preset=preset,
-        seed=args.seed,
-        views=args.views,
-        inpainter=InpainterBackend(args.inpainter) if args.inpainter else None,
-        progress=SilentProgress() if args.quiet else TqdmProgress(),
-        overrides=overrides,
-    )
+    if args.weights_dir is not None:
+        for section in WEIGHTED_SECTIONS:
+            overrides.setdefault(section, {}).setdefault("weights_dir", str(args.weights_dir))
+    weights = args.weights_dir or (Path(os.environ[WEIGHTS_ENV]) if os.environ.get(WEIGHTS_ENV) else None)
+    with local_inpaint_client(weights, device=overrides.get("device") or default_device()):
+        manifest = _reconstruct(args, method, preset, overrides)
     out: Path = args.out
     seconds = sum(s.seconds or 0.0 for s in manifest.stages)
     if (out / "metrics.json").exists():
@@ -141,3 +150,21 @@ def run(args: argparse.Namespace) -> int:
     for note in manifest.notes:
         print(f"  note: {note}")
     return 0
+
+
+def _reconstruct(args: argparse.Namespace, method: Method, preset: Preset, overrides: dict[str, Any]) -> Manifest:
+    from g4splat.pipeline.cli_progress import TqdmProgress
+    from g4splat.pipeline.context import SilentProgress
+    from g4splat.pipeline.reconstruct import run_reconstruction
+
+    return run_reconstruction(
+        args.input,
+        args.out,
+        method=method,
+        preset=preset,
+        seed=args.seed,
+        views=args.views,
+        inpainter=InpainterBackend(args.inpainter) if args.inpainter else None,
+        progress=SilentProgress() if args.quiet else TqdmProgress(),
+        overrides=overrides,
+    )

@@ -113,7 +113,7 @@ def _run_reconstruct(args: argparse.Namespace) -> int:
 
 def _run_inpaint(args: argparse.Namespace) -> int:
     try:
-        from g4splat_inpainter.celery_app import make_inpaint_celery, queues_for
+        from g4splat_inpainter.celery_app import make_inpaint_celery, preflight, queues_for
         from g4splat_inpainter.settings import InpainterSettings
     except ImportError as exc:
         raise UserError(
@@ -124,6 +124,11 @@ def _run_inpaint(args: argparse.Namespace) -> int:
     settings = _settings(InpainterSettings)
     if args.backend:
         settings = settings.model_copy(update={"inpaint_backends": [InpainterBackend(b) for b in args.backend]})
+    problems = preflight(settings)
+    if problems:
+        raise UserError(
+            "the inpaint worker cannot serve what it was asked to:\n" + "\n".join(problems), code="backend_unavailable"
+        )
     app = make_inpaint_celery(settings)
     app.worker_main(_celery_argv(queues_for(settings.inpaint_backends), "inpaint", args))
     return 0

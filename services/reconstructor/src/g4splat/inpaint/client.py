@@ -17,7 +17,7 @@ from collections.abc import Iterator, Sequence
 from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from g4splat_shared.atomic import atomic_write_text
@@ -41,6 +41,10 @@ from g4splat_shared.inpaint_protocol import (
     resolve_ref,
     write_request_images,
 )
+
+if TYPE_CHECKING:
+    from g4splat_inpainter.handler import BackendPool
+    from g4splat_inpainter.runtime import RuntimeOptions
 
 
 class InpaintTimeout(Exception):
@@ -88,23 +92,43 @@ class InpaintTransport(Protocol):
 
 
 class InProcessTransport:
-    """Runs the backend here, loading each backend once per transport."""
+    """Runs the backend here, loading each backend once per transport (on its first request).
 
-    def __init__(self, weights_dir: Path | None = None, device: str = "cpu") -> None:
-        try:
-            from g4splat_inpainter.handler import BackendPool
-        except ImportError as exc:
-            raise ImportError(
-                "in-process inpainting needs the inpainter package: pip install -e services/inpainter"
-            ) from exc
-        self._pool = BackendPool(weights_dir, device)
+    Args:
+        weights_dir: the folder holding one ``<backend>/`` folder per diffusion backend.
+        runtime: device, precision and memory options of the models
+            (`g4splat_inpainter.runtime.RuntimeOptions`); None: the inpainter's settings from
+            the ``G4SPLAT_INPAINT_*`` environment, on `device` unless they name one.
+        device: the torch device when `runtime` is None.
+    """
+
+    def __init__(
+        self, weights_dir: Path | None = None, runtime: RuntimeOptions | None = None, device: str | None = None
+    ) -> None:
+        self.weights_dir = weights_dir
+        self.runtime = runtime
+        self.device = device
+        self._pool: BackendPool | None = None
+
+    def _backend_pool(self) -> BackendPool:
+        if self._pool is None:
+            try:
+                from g4splat_inpainter.handler import BackendPool
+                from g4splat_inpainter.settings import InpainterSettings
+            except ImportError as exc:
+                raise ImportError(
+                    "in-process inpainting needs the inpainter package: pip install -e services/inpainter"
+                ) from exc
+            runtime = self.runtime if self.runtime is not None else InpainterSettings().runtime(self.device)
+            self._pool = BackendPool(self.weights_dir, runtime)
+        return self._pool
 
     def run(self, request: InpaintRequest, images: InpaintImages) -> tuple[list[np.ndarray], InpaintTimings]:
         from g4splat_inpainter.backends import BackendUnavailable
 
         start = time.perf_counter()
         try:
-            backend, load_s = self._pool.get(request.backend)
+            backend, load_s = self._backend_pool().get(request.backend)
         except BackendUnavailable as exc:
             raise InpaintFailed(str(exc), code=exc.code) from exc
         begin = time.perf_counter()
@@ -263,6 +287,18 @@ def current_inpaint_client() -> InpaintClient:
         client = InpaintClient(InProcessTransport(Path(weights) if weights else None))
         _current.set(client)
     return client
+
+
+@contextlib.contextmanager
+def local_inpaint_client(weights_dir: Path | None, device: str | None = None) -> Iterator[InpaintClient]:
+    """An in-process client with the weights in `weights_dir` for the block, unless a client is
+    installed already (the worker's, a test's): then that one."""
+    installed = _current.get()
+    if installed is not None:
+        yield installed
+        return
+    with using_inpaint_client(InpaintClient(InProcessTransport(weights_dir, device=device))) as client:
+        yield client
 
 
 @contextlib.contextmanager
