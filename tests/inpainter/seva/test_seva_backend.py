@@ -103,7 +103,7 @@ def test_load_refuses_without_a_folder(tmp_path):
     with pytest.raises(BackendUnavailable, match="no weights folder is configured"):
         Backend().load(None, RuntimeOptions())
     assert check_weights(tmp_path / "seva") == [f"{tmp_path / 'seva'}: no such folder (it should hold model.safetensors, vae/ and image_encoder/)"]
-    with pytest.raises(BackendUnavailable, match="no such folder"):
+    with pytest.raises(BackendUnavailable, match="which does not exist"):
         Backend().load(tmp_path, RuntimeOptions())
 
 

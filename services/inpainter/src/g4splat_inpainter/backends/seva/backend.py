@@ -14,7 +14,7 @@ import numpy as np
 from g4splat_shared.enums import InpainterBackend
 from g4splat_shared.inpaint_protocol import InpaintImages, InpaintRequest
 
-from g4splat_inpainter.backends.base import BackendUnavailable
+from g4splat_inpainter.backends.base import BackendUnavailable, checked_weights_folder
 from g4splat_inpainter.backends.seva.config import SevaSampling
 from g4splat_inpainter.runtime import RuntimeOptions
 
@@ -39,30 +39,16 @@ class Backend:
         backend._attach(random_models(size, seed), runtime)
         return backend
 
-    def load(self, weights_dir: Path | None, runtime: RuntimeOptions | str) -> None:
-        """Load `<weights_dir>/seva/`.
+    def load(self, weights_dir: Path | None, runtime: RuntimeOptions) -> None:
+        """Load `<weights_dir>/seva/` onto `runtime.device`.
 
         Raises:
             BackendUnavailable: no folder, a folder that fails `check_weights` (the message lists
                 every problem), or torch / diffusers / transformers missing.
         """
-        runtime = runtime if isinstance(runtime, RuntimeOptions) else RuntimeOptions(device=runtime)
-        if weights_dir is None:
-            raise BackendUnavailable(
-                "inpainter 'seva' needs the Stable Virtual Camera weights but no weights folder is "
-                "configured (set G4SPLAT_WEIGHTS_DIR or --weights-dir); use --inpainter opencv instead"
-            )
-        folder = Path(weights_dir) / "seva"
-        try:
-            from g4splat_inpainter.backends.seva.weights import check_weights, load_models
-        except ImportError as exc:
-            raise BackendUnavailable(
-                f"inpainter 'seva' needs torch, diffusers and transformers ({exc}): "
-                "pip install -e 'services/inpainter[models]'"
-            ) from exc
-        problems = check_weights(folder)
-        if problems:
-            raise BackendUnavailable(f"inpainter 'seva': {folder} is not usable: " + "; ".join(problems))
+        from g4splat_inpainter.backends.seva.weights import check_weights, load_models
+
+        folder = checked_weights_folder(self.name, weights_dir, check_weights)
         self._attach(load_models(folder), runtime)
 
     def _attach(self, models: tuple, runtime: RuntimeOptions) -> None:

@@ -124,7 +124,8 @@ def euler_sample(
 
     Each step runs the unconditional and conditional sides in one batch and guides with
     ``uncond + scale * (cond - uncond)``, `scale` per frame. As the reference, each step first
-    adds the noise that raises sigma by 1e-6 (s_churn = 0), drawn from `generator`.
+    adds the noise that raises sigma by 1e-6 (s_churn = 0), drawn from `generator` on its
+    device (the CPU's, so a seed gives the same noise everywhere) and moved to the latents'.
 
     Args:
         noise: [T, C, h, w] standard normal; scaled by sqrt(1 + sigma_0^2) here.
@@ -142,7 +143,7 @@ def euler_sample(
     for i in range(steps):
         sigma = sigmas[i]
         sigma_hat = sigma + 1e-6
-        eps = torch.randn(x.shape, generator=generator, device=x.device, dtype=x.dtype)
+        eps = torch.randn(x.shape, generator=generator, device=generator.device if generator else "cpu").to(x)
         x = x + eps * (sigma_hat**2 - sigma**2) ** 0.5
         s = sigma_hat.expand(2 * x.shape[0]).to(x.device)
         denoised_u, denoised_c = denoiser(network, torch.cat([x, x]), s, both).chunk(2)
