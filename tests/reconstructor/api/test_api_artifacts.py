@@ -17,7 +17,7 @@ from g4splat_shared.jobs import JobStatus
 
 @pytest.fixture
 def finished_job(client: TestClient, store: JobStore) -> tuple[str, bytes]:
-    job_id = client.post("/v1/jobs", files=files_field(("a.png", image_bytes()))).json()["id"]
+    job_id = client.post("/v1/jobs", files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1)))).json()["id"]
     out = store.out_dir(job_id)
     (out / "renders" / "test").mkdir(parents=True)
     mesh = np.random.default_rng(0).integers(0, 256, 5000, dtype=np.uint8).tobytes()

@@ -33,7 +33,7 @@ def parse_sse(text: str) -> list[dict]:
 
 
 def submit(client: TestClient) -> str:
-    return client.post("/v1/jobs", files=files_field(("a.png", image_bytes()))).json()["id"]
+    return client.post("/v1/jobs", files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1)))).json()["id"]
 
 
 def test_stream_relays_redis_events_until_the_job_is_final(client: TestClient, settings, store: JobStore):
@@ -121,7 +121,7 @@ def test_readyz_reports_redis_down(make_settings, dead_redis_url, enqueued):
     with TestClient(create_app(settings), client=LOOPBACK_CLIENT) as client:
         resp = client.get("/readyz")
         assert client.get("/healthz").status_code == 200
-        upload = client.post("/v1/jobs", files=files_field(("a.png", image_bytes())))
+        upload = client.post("/v1/jobs", files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1))))
     assert resp.status_code == 503
     assert resp.json() == {"status": "unavailable", "redis": False, "artifact_store": True}
     # Jobs are still accepted: the record is the truth and events are best effort.

@@ -13,7 +13,7 @@ from g4splat_shared.enums import StageStatus
 
 
 def submit(client: TestClient, headers: dict[str, str] | None = None, seed: int = 0) -> dict:
-    resp = client.post("/v1/jobs", files=files_field(("a.png", image_bytes(seed=seed))), data={"seed": str(seed)}, headers=headers or {})
+    resp = client.post("/v1/jobs", files=files_field(("a.png", image_bytes(seed=seed)), ("b.png", image_bytes(seed=seed + 100))), data={"seed": str(seed)}, headers=headers or {})
     assert resp.status_code == 201, resp.text
     return resp.json()
 
@@ -113,7 +113,7 @@ def test_requests_need_a_valid_key_when_keys_are_configured(keyed_client: TestCl
     assert missing.headers["WWW-Authenticate"] == "Bearer"
     wrong = keyed_client.get("/v1/jobs", headers=auth("not-a-key"))
     assert wrong.status_code == 401 and wrong.json()["error"]["code"] == "invalid_api_key"
-    upload = keyed_client.post("/v1/jobs", files=files_field(("a.png", image_bytes())))
+    upload = keyed_client.post("/v1/jobs", files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1))))
     assert upload.status_code == 401
     assert list(store.jobs_dir.iterdir()) == [] and list(store.staging_dir.iterdir()) == []
     assert keyed_client.get("/v1/jobs", headers=auth(ALICE_KEY)).status_code == 200

@@ -34,7 +34,7 @@ def test_images_upload_creates_a_queued_job_and_enqueues_it_once(client: TestCli
 
 
 def test_defaults_come_from_settings(client: TestClient, settings):
-    resp = client.post("/v1/jobs", files=files_field(("a.png", image_bytes())))
+    resp = client.post("/v1/jobs", files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1))))
     assert resp.status_code == 201
     job = resp.json()
     assert job["method"] == settings.default_method.value and job["preset"] == settings.default_preset.value
@@ -91,7 +91,7 @@ def test_video_upload(client: TestClient, store: JobStore):
 
 def test_options_as_one_json_field(client: TestClient):
     options = json.dumps({"method": "g4splat", "preset": "cpu", "inpainter": "opencv", "seed": 11, "views": 5})
-    job = client.post("/v1/jobs", files=files_field(("a.png", image_bytes())), data={"options": options}).json()
+    job = client.post("/v1/jobs", files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1))), data={"options": options}).json()
     assert (job["method"], job["preset"], job["inpainter"], job["seed"], job["views"]) == (
         Method.G4SPLAT.value,
         Preset.CPU.value,
@@ -102,7 +102,7 @@ def test_options_as_one_json_field(client: TestClient):
 
 
 def test_idempotency_key_returns_the_same_job(client: TestClient, store: JobStore, enqueued):
-    files = files_field(("a.png", image_bytes()))
+    files = files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1)))
     first = client.post("/v1/jobs", files=files, headers={"Idempotency-Key": "upload-1"})
     second = client.post("/v1/jobs", files=files_field(("b.png", image_bytes(seed=4))), headers={"Idempotency-Key": "upload-1"})
     assert first.status_code == 201 and second.status_code == 200
@@ -116,7 +116,7 @@ def test_idempotency_key_returns_the_same_job(client: TestClient, store: JobStor
 
 
 def test_idempotency_is_per_owner(keyed_client: TestClient, enqueued):
-    files = files_field(("a.png", image_bytes()))
+    files = files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1)))
     a = keyed_client.post("/v1/jobs", files=files, headers={**auth(ALICE_KEY), "Idempotency-Key": "same"})
     b = keyed_client.post("/v1/jobs", files=files, headers={**auth(BOB_KEY), "Idempotency-Key": "same"})
     assert a.status_code == b.status_code == 201
@@ -131,6 +131,14 @@ def test_a_broker_failure_still_records_the_job(client: TestClient, store: JobSt
         raise ConnectionError("broker down")
 
     monkeypatch.setattr(enqueue, "enqueue_reconstruction", broken)
-    resp = client.post("/v1/jobs", files=files_field(("a.png", image_bytes())))
+    resp = client.post("/v1/jobs", files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1))))
     assert resp.status_code == 201
     assert store.require(resp.json()["id"]).status is JobStatus.QUEUED
+
+
+def test_one_photo_with_a_single_view_backend_is_accepted(client: TestClient, store: JobStore, enqueued):
+    resp = client.post("/v1/jobs", files=files_field(("room.png", image_bytes())), data={"inpainter": "seva"})
+    assert resp.status_code == 201, resp.text
+    job = resp.json()
+    assert job["inpainter"] == "seva" and enqueued == [job["id"]]
+    assert [p.name for p in (store.input_dir(job["id"]) / "images").iterdir()] == ["room.png"]

@@ -129,8 +129,8 @@ def test_input_errors_are_user_errors(tmp_path):
         (empty_zip, "empty_zip", "holds no files"),
         (not_zip, "bad_zip", "not a readable zip"),
         (unsupported, "input_unsupported", "unsupported input file"),
-        (single, "too_few_images", "single photo"),
-        (single.parent, "too_few_images", "1 usable images"),
+        (single, "single_view_needs_diffusion", "a single photo needs a diffusion inpainter"),
+        (single.parent, "single_view_needs_diffusion", "inpainter 'opencv' cannot"),
         (nothing, "no_images", "no photos"),
         (tmp_path / "missing", "input_missing", "not found"),
     ]

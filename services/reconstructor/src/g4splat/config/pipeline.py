@@ -13,6 +13,7 @@ from g4splat.mesh.config import MeshConfig
 from g4splat.planes.config import PlanesConfig
 from g4splat.poses.config import PosesConfig
 from g4splat.render.raster_config import RasterConfig
+from g4splat.single_view.config import SingleViewConfig
 from g4splat.train.config import TrainConfig
 
 
@@ -29,6 +30,10 @@ class PipelineConfig(BaseModel):
     ingest: IngestConfig = Field(
         default_factory=IngestConfig,
         description="Decoding, orientation, working resolution and video keyframes (ingest stage).",
+    )
+    single_view: SingleViewConfig = Field(
+        default_factory=SingleViewConfig,
+        description="The views a diffusion backend generates around a single input photo (ingest stage).",
     )
     poses: PosesConfig = Field(
         default_factory=PosesConfig, description="Training/test views and initial points (poses stage)."

@@ -109,11 +109,14 @@ _GENERATIVE_TEST: dict[str, Any] = {
     "max_covisibility": 1.0,
 }
 
+# Single photo: test generates six views in two denoising steps (tiny random models, seconds).
+_SINGLE_VIEW_TEST: dict[str, Any] = {"views": 6, "steps": 2}
+
 PRESETS: dict[Preset, dict[str, Any]] = {
     # The paper preset is the GPU budget: gsplat rasterizes there (cpu/test keep the native CPU one).
     Preset.PAPER: {"raster": {"backend": "gsplat"}},
     Preset.CPU: {"depth_init": _DEPTH_INIT_CPU, "charts": _CHARTS_CPU, "train": _TRAIN_CPU, "mesh": _MESH_CPU, "ingest": _INGEST_CPU, "generative": _GENERATIVE_CPU},
-    Preset.TEST: {"depth_init": _DEPTH_INIT_TEST, "charts": _CHARTS_TEST, "eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST, "mesh": _MESH_TEST, "poses": _POSES_TEST, "ingest": _INGEST_TEST, "planes": _PLANES_TEST, "generative": _GENERATIVE_TEST},
+    Preset.TEST: {"depth_init": _DEPTH_INIT_TEST, "charts": _CHARTS_TEST, "eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST, "mesh": _MESH_TEST, "poses": _POSES_TEST, "ingest": _INGEST_TEST, "planes": _PLANES_TEST, "generative": _GENERATIVE_TEST, "single_view": _SINGLE_VIEW_TEST},
 }
 
 

@@ -324,7 +324,10 @@ class GenerativeLoopStage:
             files.save_png(files.view_file(ctx.out_dir, k, name, "render.png"), _uint8(render.rgb))
             files.save_png(files.view_file(ctx.out_dir, k, name, "mask.png"), candidate.seen)
             files.save_npy(files.view_file(ctx.out_dir, k, name, "depth.npy"), candidate.depth)
-            files.save_png(files.view_file(ctx.out_dir, k, name, "completed.png"), np.asarray(image, dtype=np.uint8))
+            # Backends that generate whole views from the cameras (SEVA) return the seen pixels
+            # repainted too: the render is kept there, as every backend's contract says.
+            kept = np.where(candidate.seen[..., None], _uint8(render.rgb), np.asarray(image, dtype=np.uint8))
+            files.save_png(files.view_file(ctx.out_dir, k, name, "completed.png"), kept)
             views.append(SelectedView(camera, origin, invisible_fraction(candidate)))
         counts = {"plane": 0, "ellipse": 0}
         for _, origin in candidates:

@@ -26,6 +26,7 @@ class InputKind(str, Enum):
     SCENE = "scene"
     IMAGE_FOLDER = "image_folder"
     VIDEO = "video"
+    SINGLE_PHOTO = "single_photo"
 
 
 @dataclass(frozen=True)
@@ -33,10 +34,12 @@ class ResolvedInput:
     """The input after unpacking.
 
     Attributes:
-        kind: scene folder (has images/), plain folder of photos, or video.
-        path: the scene root, the photo folder or the video file.
+        kind: scene folder (has images/), plain folder of photos, video, or one photo (a photo
+            file, or a folder or zip holding just one).
+        path: the scene root, the photo folder, the video file or the photo.
         from_zip: whether it came out of a zip.
-        photos: for IMAGE_FOLDER, the photo files in natural order; empty otherwise.
+        photos: for IMAGE_FOLDER, the photo files in natural order; for SINGLE_PHOTO, the photo;
+            empty otherwise.
         ignored: files next to the photos that are neither photos nor part of a scene.
     """
 
@@ -79,10 +82,7 @@ def resolve_input(path: Path, unpack_dir: Path, max_unpacked_bytes: int) -> Reso
         if suffix in VIDEO_SUFFIXES:
             return ResolvedInput(InputKind.VIDEO, path)
         if suffix in PHOTO_SUFFIXES:
-            raise UserError(
-                f"{path} is a single photo; give a folder (or zip) of several overlapping photos",
-                code="too_few_images",
-            )
+            return ResolvedInput(InputKind.SINGLE_PHOTO, path, photos=(path,))
         raise UserError(
             f"unsupported input file {path.name!r}: give a scene folder, a folder of photos "
             f"({', '.join(PHOTO_SUFFIXES)}), a .zip of either, or a video ({', '.join(VIDEO_SUFFIXES)})",
@@ -91,14 +91,28 @@ def resolve_input(path: Path, unpack_dir: Path, max_unpacked_bytes: int) -> Reso
     return _resolve_folder(path, label=str(path))
 
 
+def _only_unposed_photo(scene: Path) -> Path | None:
+    """The photo of a scene folder whose images/ holds just one and that has no poses (what the
+    API stores for a one-photo upload), else None."""
+    if (scene / "sparse").exists() or (scene / "transforms.json").exists():
+        return None
+    photos = [p for p in (scene / "images").iterdir() if p.is_file() and p.suffix.lower() in PHOTO_SUFFIXES]
+    return photos[0] if len(photos) == 1 else None
+
+
 def _resolve_folder(folder: Path, label: str) -> ResolvedInput:
     if (folder / "images").is_dir():
+        only = _only_unposed_photo(folder)
+        if only is not None:
+            return ResolvedInput(InputKind.SINGLE_PHOTO, only, photos=(only,))
         return ResolvedInput(InputKind.SCENE, folder)
     entries = sorted((p for p in folder.iterdir() if not is_junk_name(p.name)), key=lambda p: natural_key(p.name))
     photos = tuple(p for p in entries if p.is_file() and p.suffix.lower() in PHOTO_SUFFIXES)
     videos = [p for p in entries if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES]
     folders = [p for p in entries if p.is_dir()]
     others = tuple(p.name for p in entries if p.is_file() and p not in photos and p not in videos)
+    if len(photos) == 1 and not videos:
+        return ResolvedInput(InputKind.SINGLE_PHOTO, photos[0], photos=photos, ignored=others)
     if photos:
         return ResolvedInput(
             InputKind.IMAGE_FOLDER, folder, photos=photos, ignored=others + tuple(v.name for v in videos)

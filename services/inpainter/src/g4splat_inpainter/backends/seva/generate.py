@@ -24,8 +24,13 @@ def working_size(width: int, height: int, max_short_side: int, multiple: int) ->
 
 
 def normalised_K(camera: Camera) -> np.ndarray:
-    """[3, 3] intrinsics divided by the image size (row 0 by W, row 1 by H): unchanged by resizing."""
+    """[3, 3] intrinsics divided by the image size (row 0 by W, row 1 by H): unchanged by resizing.
+
+    SEVA puts pixel centres at half-integers (the top-left pixel's at (0.5, 0.5)); our cameras
+    at integers, so the principal point moves by half a pixel first.
+    """
     K = np.asarray(camera.K, dtype=np.float64).copy()
+    K[:2, 2] += 0.5
     K[0] /= camera.width
     K[1] /= camera.height
     return K
@@ -33,7 +38,7 @@ def normalised_K(camera: Camera) -> np.ndarray:
 
 def _to_model(image: np.ndarray, width: int, height: int) -> torch.Tensor:
     """[H', W', 3] uint8 -> [3, height, width] in [-1, 1]."""
-    x = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float() / 127.5 - 1
+    x = torch.from_numpy(np.array(image, dtype=np.uint8)).permute(2, 0, 1)[None].float() / 127.5 - 1
     return F.interpolate(x, size=(height, width), mode="bicubic", antialias=True, align_corners=False)[0].clamp(-1, 1)
 
 

@@ -77,6 +77,8 @@ def _submit(
     staging = store.new_staging()
     try:
         job_input = stage_upload(files, staging, UploadLimits.from_settings(settings))
+        if job_input.images == 1 and not job_input.posed:
+            _require_single_view_inpainter(options)
         record = JobRecord(
             id=job_id_for(owner, idempotency_key) if idempotency_key else new_job_id(),
             owner=owner,
@@ -99,6 +101,18 @@ def _submit(
             # The record is written and queued: the reconciler enqueues it once the broker is back.
             log.warning("job %s recorded but not enqueued: %s", record.id, exc)
     return result.record, result.created
+
+
+def _require_single_view_inpainter(options: JobCreate) -> None:
+    """A one-photo job needs a backend that generates the views around it (422 otherwise)."""
+    from g4splat.errors import UserError
+    from g4splat.pipeline.context import DEFAULT_INPAINTER
+    from g4splat.single_view.generate import require_single_view_backend
+
+    try:
+        require_single_view_backend(options.inpainter or DEFAULT_INPAINTER)
+    except UserError as exc:
+        raise ApiError(422, exc.code, exc.message) from None
 
 
 @router.post(
