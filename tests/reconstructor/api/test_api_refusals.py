@@ -35,7 +35,7 @@ def _bomb_zip() -> bytes:
 NOT_A_VIDEO = b"\x00\x00\x00\x18ftypisom\x00\x00\x02\x00isomiso2" + bytes(range(256)) * 8
 
 REFUSALS = {
-    "no files": (dict(data={"method": "2dgs"}), 400, "empty_upload"),
+    "no files": (dict(data={"method": "2dgs"}), 422, "invalid_request"),
     "empty file": (dict(files=files_field(("a.png", b""))), 400, "empty_file"),
     "text named .jpg": (dict(files=files_field(("a.jpg", b"just some text, not a picture"))), 415, "unsupported_media_type"),
     "corrupt png": (dict(files=files_field(("a.png", b"\x89PNG\r\n\x1a\n" + b"garbage" * 20))), 422, "corrupt_image"),

@@ -10,10 +10,13 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 import redis
-from fastapi import FastAPI
+from typing import Any
+
+from fastapi import Depends, FastAPI
 from g4splat_shared.artifact_store import JobStore
 
 from g4splat import __version__
+from g4splat.api.deps import refuse_unknown_query
 from g4splat.api.errors import install_error_handlers
 from g4splat.api.limits import DeclaredLengthLimit
 from g4splat.api.routes import artifacts, events, health, jobs
@@ -44,6 +47,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version=__version__,
         description="Sparse-view indoor reconstruction (mesh + 2D Gaussian surfels) from a few photos.",
         lifespan=lifespan,
+        dependencies=[Depends(refuse_unknown_query)],
     )
     app.state.settings = settings
     app.state.store = JobStore(settings.artifact_root)
@@ -59,4 +63,23 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(artifacts.router)
     app.include_router(health.router)
     app.add_middleware(DeclaredLengthLimit, max_bytes=max_body)
+    if not settings.api_keys:
+        _document_open_access(app)
     return app
+
+
+def _document_open_access(app: FastAPI) -> None:
+    """Without API keys no route asks for one (loopback only): the schema names no security."""
+    generate = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            schema = generate()
+            for operations in schema.get("paths", {}).values():
+                for operation in operations.values():
+                    operation.pop("security", None)
+            schema.get("components", {}).pop("securitySchemes", None)
+            app.openapi_schema = schema
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]

@@ -8,6 +8,7 @@ from typing import Annotated
 
 import redis
 from fastapi import Depends, Request
+from fastapi.dependencies.models import Dependant
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from g4splat_shared.artifact_store import JobStore
 from g4splat_shared.events import JobEvent, publish_event
@@ -83,6 +84,23 @@ def get_owned_job(job_id: str, caller: CallerDep, store: StoreDep) -> JobRecord:
 
 
 OwnedJobDep = Annotated[JobRecord, Depends(get_owned_job)]
+
+
+def _declared_query(dependant: Dependant) -> set[str]:
+    names = {param.alias for param in dependant.query_params}
+    for sub in dependant.dependencies:
+        names |= _declared_query(sub)
+    return names
+
+
+def refuse_unknown_query(request: Request) -> None:
+    """422 for a query parameter the route does not declare: a misspelt `limit` must not pass unseen."""
+    route = request.scope.get("route")
+    dependant = getattr(route, "dependant", None)
+    known = _declared_query(dependant) if dependant is not None else set()
+    unknown = sorted(set(request.query_params) - known)
+    if unknown:
+        raise ApiError(422, "unknown_parameter", f"unknown query parameter(s): {', '.join(unknown)}")
 
 
 def enqueue_job(settings: Settings, job_id: str) -> None:

@@ -3,16 +3,28 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Literal
+from typing import Annotated, Literal
 
 from g4splat_shared.artifact_store import ARTIFACT_ARCHIVES
 from g4splat_shared.enums import InpainterBackend, Method, Preset
 from g4splat_shared.jobs import InputKind, JobError, JobRecord, JobStatus, StageTiming
-from pydantic import BaseModel, Field
+from fastapi import UploadFile
+from pydantic import BaseModel, ConfigDict, Field
+from pydantic.json_schema import SkipJsonSchema
 
 MAX_SEED = 2**31 - 1
 MAX_VIEWS = 10_000
 MAX_PAGE = 200
+
+
+def omit_default(schema: dict[str, object]) -> None:
+    """For a field that defaults to None but never takes null: the schema shows no null default."""
+    schema.pop("default", None)
+
+
+def _optional(description: str) -> object:
+    """A field that may be left out but is never null: a form cannot send a null, only omit the field."""
+    return Field(None, description=description, json_schema_extra=omit_default)
 
 
 class JobCreate(BaseModel):
@@ -22,15 +34,33 @@ class JobCreate(BaseModel):
     parses the form, whose other fields are the files).
     """
 
-    method: Method | None = Field(None, description="Which pipeline runs; the server default when omitted.")
-    preset: Preset | None = Field(None, description="Compute budget; the server default when omitted.")
-    views: int | None = Field(
-        None, ge=1, le=MAX_VIEWS, description="Number of spread-out training views to pick; all when omitted."
+    method: Method | SkipJsonSchema[None] = _optional("Which pipeline runs; the server default when omitted.")
+    preset: Preset | SkipJsonSchema[None] = _optional("Compute budget; the server default when omitted.")
+    views: Annotated[int, Field(ge=1, le=MAX_VIEWS)] | SkipJsonSchema[None] = _optional(
+        "Number of spread-out training views to pick; all when omitted."
     )
-    inpainter: InpainterBackend | None = Field(
-        None, description="Inpainting backend of the generative loop; the pipeline default when omitted."
+    inpainter: InpainterBackend | SkipJsonSchema[None] = _optional(
+        "Inpainting backend of the generative loop; the pipeline default when omitted."
     )
     seed: int = Field(0, ge=0, le=MAX_SEED, description="Seed of every random stage.")
+
+
+class JobForm(JobCreate):
+    """The multipart body of a submission: the files, and the options as fields or as one JSON field.
+
+    Unknown fields are refused (422 `unknown_field`), so a misspelt option is never ignored.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    files: list[UploadFile] = Field(
+        min_length=1, description="Images (JPEG/PNG, many), or one zip (a scene folder or images), or one video."
+    )
+    options: str | SkipJsonSchema[None] = _optional("The options as one JSON object (instead of separate form fields).")
+
+    def fields(self) -> JobCreate:
+        """The options sent as separate form fields (those left out unset)."""
+        return JobCreate.model_validate(self.model_dump(include=set(JobCreate.model_fields), exclude_unset=True))
 
 
 class InputPublic(BaseModel):
@@ -148,6 +178,47 @@ class ReadinessPublic(BaseModel):
     status: Literal["ready", "unavailable"] = Field(description="'ready' when every check passed.")
     redis: bool = Field(description="Redis (broker and events) answered PING.")
     artifact_store: bool = Field(description="The artifact store root is there and writable.")
+
+
+def inline_json_schema(model: type[BaseModel]) -> dict[str, object]:
+    """`model`'s JSON schema with its `$defs` written in place, for a schema outside components.
+
+    A schema placed by hand in a response's `content` keeps pydantic's `#/$defs/...` references,
+    which nothing in the OpenAPI document resolves.
+    """
+    schema = model.model_json_schema()
+    defs = schema.pop("$defs", {})
+
+    def resolve(node: object) -> object:
+        if isinstance(node, dict):
+            ref = node.get("$ref")
+            if isinstance(ref, str) and ref.startswith("#/$defs/"):
+                siblings = {k: v for k, v in node.items() if k != "$ref"}
+                return resolve({**defs[ref.removeprefix("#/$defs/")], **siblings})
+            return {key: resolve(value) for key, value in node.items()}
+        if isinstance(node, list):
+            return [resolve(item) for item in node]
+        return node
+
+    return resolve(schema)
+
+
+def sse_event_schema(model: type[BaseModel]) -> dict[str, object]:
+    """The schema of one server-sent event whose `data:` line is `model` as JSON."""
+    return {
+        "type": "object",
+        "required": ["event", "data"],
+        "properties": {
+            "event": {"type": "string", "description": "The event's type (the `type` field of its data)."},
+            "id": {"type": "string", "description": "Stream position; send it as Last-Event-ID to resume after it."},
+            "data": {
+                "type": "string",
+                "contentMediaType": "application/json",
+                "contentSchema": inline_json_schema(model),
+                "description": f"A {model.__name__} as JSON.",
+            },
+        },
+    }
 
 
 def error_responses(*statuses: int) -> dict[int | str, dict[str, object]]:

@@ -10,7 +10,7 @@ from g4splat_shared.events import JobEvent
 
 from g4splat.api.deps import OwnedJobDep, RedisDep, SettingsDep, StoreDep
 from g4splat.api.event_stream import StreamTiming, job_event_stream
-from g4splat.api.schemas import error_responses
+from g4splat.api.schemas import error_responses, sse_event_schema
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 
@@ -24,7 +24,7 @@ router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
     responses={
         200: {
             "description": "`text/event-stream`: each event's `event:` is its type, `data:` a JobEvent as JSON.",
-            "content": {"text/event-stream": {"schema": JobEvent.model_json_schema()}},
+            "content": {"text/event-stream": {"schema": sse_event_schema(JobEvent)}},
         },
         **error_responses(401, 404),
     },

@@ -7,7 +7,7 @@ import logging
 import shutil
 from typing import Annotated
 
-from fastapi import APIRouter, File, Form, Header, Query, Request, Response, UploadFile
+from fastapi import APIRouter, File, Header, Query, Response, UploadFile
 from fastapi.concurrency import run_in_threadpool
 from g4splat_shared.artifact_store import ARTIFACT_ARCHIVES, JobNotFound, JobStore
 from g4splat_shared.events import JobEvent, JobEventType
@@ -24,7 +24,7 @@ from g4splat.api.deps import (
     publish_quietly,
 )
 from g4splat.api.errors import ApiError
-from g4splat.api.schemas import MAX_PAGE, JobCreate, JobPublic, JobsPublic, error_responses
+from g4splat.api.schemas import MAX_PAGE, JobCreate, JobForm, JobPublic, JobsPublic, error_responses
 from g4splat.api.uploads import UploadLimits, stage_upload
 from g4splat.core.settings import Settings
 
@@ -32,19 +32,14 @@ log = logging.getLogger(__name__)
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 
-_FORM_FIELDS = {"files", "options", *JobCreate.model_fields}
-
-
 def to_public(store: JobStore, record: JobRecord) -> JobPublic:
     out_dir = store.out_dir(record.id)
     archives = [name for name, folder in ARTIFACT_ARCHIVES.items() if (out_dir / folder).is_dir()]
     return JobPublic.from_record(record, archives)
 
 
-def _job_options(form_keys: set[str], fields: JobCreate, options: str | None) -> JobCreate:
-    unknown = sorted(form_keys - _FORM_FIELDS)
-    if unknown:
-        raise ApiError(422, "unknown_field", f"unknown form field(s): {', '.join(unknown)}")
+def _job_options(form: JobForm) -> JobCreate:
+    fields, options = form.fields(), form.options
     if options is None:
         return fields
     if fields.model_fields_set:
@@ -113,20 +108,12 @@ def _submit(
     },
 )
 async def create_job(
-    request: Request,
     response: Response,
     caller: CallerDep,
     settings: SettingsDep,
     store: StoreDep,
     redis_client: RedisDep,
-    fields: Annotated[JobCreate, Form()],
-    files: Annotated[
-        list[UploadFile] | None,
-        File(description="Images (JPEG/PNG, many), or one zip (a scene folder or images), or one video."),
-    ] = None,
-    options: Annotated[
-        str | None, Form(description="The options as one JSON object (instead of separate form fields).")
-    ] = None,
+    form: Annotated[JobForm, File(media_type="multipart/form-data")],
     idempotency_key: Annotated[
         str | None,
         Header(
@@ -142,8 +129,7 @@ async def create_job(
     Every file is typed by its content and decoded before the job is accepted; a refused
     upload leaves nothing behind. The response's `Location` header is the job's URL.
     """
-    form = await request.form()
-    job_options = _job_options(set(form.keys()), fields, options)
+    job_options = _job_options(form)
     if idempotency_key is not None:
         existing = await run_in_threadpool(store.find_idempotent, caller.owner, idempotency_key)
         if existing is not None:
@@ -151,7 +137,7 @@ async def create_job(
             response.headers["Location"] = f"/v1/jobs/{existing.id}"
             return to_public(store, existing)
     record, created = await run_in_threadpool(
-        _submit, settings, store, caller.owner, job_options, list(files or []), idempotency_key
+        _submit, settings, store, caller.owner, job_options, form.files, idempotency_key
     )
     if created:
         event = JobEvent(type=JobEventType.STATUS, status=record.status, message="job accepted")
