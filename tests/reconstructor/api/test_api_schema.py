@@ -18,6 +18,10 @@ def test_operation_ids_are_stable(settings):
         "delete_job",
         "stream_job_events",
         "get_job_artifact",
+        "get_job_views",
+        "get_job_loops",
+        "get_job_image",
+        "get_options",
         "healthz",
         "readyz",
     }
@@ -26,7 +30,8 @@ def test_operation_ids_are_stable(settings):
 def test_every_schema_field_has_a_description_and_enums_are_complete(settings):
     schemas = create_app(settings).openapi()["components"]["schemas"]
     ours = ["JobCreate", "JobPublic", "JobsPublic", "ArtifactPublic", "InputPublic", "ErrorPublic", "ErrorDetail",
-            "ReadinessPublic", "StageTiming", "JobError"]
+            "ReadinessPublic", "StageTiming", "JobError", "OptionsPublic", "UploadLimitsPublic", "JobViewsPublic",
+            "CameraViewPublic", "HeldOutViewPublic", "ImagePublic", "JobLoopsPublic", "LoopReportPublic", "LoopViewPublic"]
     for name in ours:
         for field, prop in schemas[name]["properties"].items():
             assert prop.get("description"), f"{name}.{field} has no description"

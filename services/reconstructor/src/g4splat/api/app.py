@@ -16,7 +16,8 @@ from g4splat_shared.artifact_store import JobStore
 from g4splat import __version__
 from g4splat.api.errors import install_error_handlers
 from g4splat.api.limits import DeclaredLengthLimit
-from g4splat.api.routes import artifacts, events, health, jobs
+from g4splat.api.routes import artifacts, events, health, jobs, options, views
+from g4splat.api.routes.web import install_web_app
 from g4splat.core.settings import Settings, get_settings
 
 # Room for multipart headers and option fields on top of the files' own bytes.
@@ -57,6 +58,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(jobs.router, max_body_size=max_body, form_limits=form_limits)
     app.include_router(events.router)
     app.include_router(artifacts.router)
+    app.include_router(views.router)
+    app.include_router(options.router)
     app.include_router(health.router)
+    install_web_app(app)
     app.add_middleware(DeclaredLengthLimit, max_bytes=max_body)
     return app

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Literal
+from typing import Any, Literal
 
 from g4splat_shared.artifact_store import ARTIFACT_ARCHIVES
 from g4splat_shared.enums import InpainterBackend, Method, Preset
@@ -148,6 +148,93 @@ class ReadinessPublic(BaseModel):
     status: Literal["ready", "unavailable"] = Field(description="'ready' when every check passed.")
     redis: bool = Field(description="Redis (broker and events) answered PING.")
     artifact_store: bool = Field(description="The artifact store root is there and writable.")
+
+
+class UploadLimitsPublic(BaseModel):
+    """What one upload may hold."""
+
+    max_files: int = Field(description="Most files in one upload (or entries in one zip).")
+    max_file_bytes: int = Field(description="Largest single file (or zip entry), bytes.")
+    max_total_bytes: int = Field(description="Largest upload in all, bytes.")
+    max_image_pixels: int = Field(description="Most pixels (width x height) of one image or video frame.")
+
+
+class OptionsPublic(BaseModel):
+    """The choices a new job offers and the server's defaults (what an omitted option becomes)."""
+
+    methods: list[Method] = Field(description="Pipelines a job may name.")
+    presets: list[Preset] = Field(description="Compute budgets a job may name.")
+    inpainters: list[InpainterBackend] = Field(description="Inpainting backends a job may name.")
+    default_method: Method = Field(description="The method of a job that names none.")
+    default_preset: Preset = Field(description="The preset of a job that names none.")
+    default_inpainter: InpainterBackend = Field(description="The inpainter of a job that names none.")
+    default_seed: int = Field(description="The seed of a job that names none.")
+    max_views: int = Field(description="Largest 'views' a job may ask for.")
+    max_seed: int = Field(description="Largest seed.")
+    limits: UploadLimitsPublic = Field(description="Limits on one upload.")
+    api_keys_required: bool = Field(description="Whether requests need 'Authorization: Bearer <key>'.")
+
+
+class CameraViewPublic(BaseModel):
+    """A view with a camera: a training photo or a view the generative loop made."""
+
+    kind: Literal["train", "generated"] = Field(description="'train' (an input photo) or 'generated'.")
+    name: str = Field(description="Image file name.")
+    width: int = Field(description="Image width, pixels.")
+    height: int = Field(description="Image height, pixels.")
+    K: list[list[float]] = Field(description="3x3 pinhole intrinsics, pixels (OpenCV convention).")
+    world_to_camera: list[list[float]] = Field(
+        description="4x4 world-to-camera extrinsics, OpenCV camera axes (x right, y down, z forward), scene world frame."
+    )
+    image_url: str | None = Field(description="The view's image; null when it is not stored.")
+
+
+class HeldOutViewPublic(BaseModel):
+    """A test view: the render of the trained scene beside the held-out photo."""
+
+    name: str = Field(description="The view's image stem.")
+    render_url: str = Field(description="The render of the trained scene from the view's camera.")
+    photo_url: str | None = Field(description="The held-out photo; null when it is not stored.")
+
+
+class ImagePublic(BaseModel):
+    name: str = Field(description="File name.")
+    url: str = Field(description="Download path.")
+
+
+class JobViewsPublic(BaseModel):
+    """The cameras, photos and renders of a job; lists fill in as the stages write them."""
+
+    cameras: list[CameraViewPublic] = Field(description="Training views, then generated ones (after export).")
+    test: list[HeldOutViewPublic] = Field(description="Test views with renders (scenes with a split).")
+    renders: list[ImagePublic] = Field(description="Other renders, such as the mesh preview.")
+
+
+class LoopViewPublic(BaseModel):
+    """One generated view of a loop and its pictures."""
+
+    name: str = Field(description="The generated view's name.")
+    pictures: dict[str, str] = Field(
+        description="Picture URL by kind: 'render' (the scene as trained), 'mask' (what was unseen), "
+        "'completed' (the inpainter's answer), 'image' (what training took)."
+    )
+
+
+class LoopReportPublic(BaseModel):
+    """One generative loop: its stage's figures and its pictures."""
+
+    loop: int = Field(description="Loop number, from 1.")
+    status: str | None = Field(description="The loop stage's status; null before it is recorded.")
+    seconds: float | None = Field(description="Wall time of the loop stage, seconds.")
+    summary: dict[str, Any] = Field(description="The loop stage's summary from the job manifest.")
+    views: list[LoopViewPublic] = Field(description="The generated views of the loop.")
+
+
+class JobLoopsPublic(BaseModel):
+    """The generative loops' report of a job."""
+
+    data: list[LoopReportPublic] = Field(description="The loops, in order; empty for methods without one.")
+    report_url: str | None = Field(description="The job's report.html, when published.")
 
 
 def error_responses(*statuses: int) -> dict[int | str, dict[str, object]]:
