@@ -112,11 +112,14 @@ class InpaintParameters(BaseModel):
     opencv_radius_px: float = Field(
         3.0, gt=0, description="Neighbourhood radius of OpenCV's Telea inpainting, in pixels."
     )
-    num_inference_steps: int = Field(
-        50, ge=1, description="Denoising steps of the diffusion backends (See3D uses 50)."
+    num_inference_steps: int | None = Field(
+        None, ge=1, description="Denoising steps of the diffusion backends; None: the backend's own (See3D: 50)."
     )
-    guidance_scale: float = Field(
-        7.5, ge=0, description="Classifier-free guidance of the diffusion backends."
+    guidance_scale: float | None = Field(
+        None,
+        ge=0,
+        description="Classifier-free guidance of the diffusion backends; None: the backend's own (See3D: 2.0, "
+        "SD inpainting: 7.5).",
     )
     prompt: str = Field("", max_length=500, description="Text prompt for backends that take one.")
 
