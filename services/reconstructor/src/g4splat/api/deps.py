@@ -97,7 +97,9 @@ def refuse_unknown_query(request: Request) -> None:
     """422 for a query parameter the route does not declare: a misspelt `limit` must not pass unseen."""
     route = request.scope.get("route")
     dependant = getattr(route, "dependant", None)
-    known = _declared_query(dependant) if dependant is not None else set()
+    if dependant is None or not getattr(route, "include_in_schema", True):
+        return  # the web app's pages take whatever their links carry
+    known = _declared_query(dependant)
     unknown = sorted(set(request.query_params) - known)
     if unknown:
         raise ApiError(422, "unknown_parameter", f"unknown query parameter(s): {', '.join(unknown)}")
