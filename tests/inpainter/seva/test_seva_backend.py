@@ -90,12 +90,12 @@ def test_check_names_a_renamed_tensor_and_a_wrong_shape(weights_dir, tmp_path):
 
     problems = check_weights(folder)
     text = "\n".join(problems)
-    assert "model.safetensors: missing tensor 'out.2.weight'" in text
-    assert "unexpected tensor 'out.2.weight_renamed'" in text
-    assert "tensor 'decoder.conv_out.bias' has shape [2], expected [3]" in text
-    assert f"{folder / 'image_encoder' / 'model.safetensors'}: missing" in text
+    assert f"{folder / 'model.safetensors'}: missing tensor out.2.weight (expected [4, 32, 3, 3])" in problems
+    assert f"{folder / 'model.safetensors'}: unexpected tensor out.2.weight_renamed [4, 32, 3, 3]" in problems
+    assert "diffusion_pytorch_model.safetensors: tensor decoder.conv_out.bias has shape [2], expected [3]" in text
+    assert f"{folder / 'image_encoder'}: missing weights file" in text
     assert len(problems) == 4
-    with pytest.raises(BackendUnavailable, match="missing tensor 'out.2.weight'"):
+    with pytest.raises(BackendUnavailable, match="missing tensor out.2.weight"):
         Backend().load(tmp_path, RuntimeOptions())
 
 

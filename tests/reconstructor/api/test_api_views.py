@@ -74,7 +74,7 @@ def test_views_list_training_and_generated_cameras_with_their_images(client: Tes
 
 
 def test_views_of_a_job_that_has_not_exported_are_empty(client: TestClient):
-    job_id = client.post("/v1/jobs", files=files_field(("a.png", image_bytes()))).json()["id"]
+    job_id = client.post("/v1/jobs", files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1)))).json()["id"]
     assert client.get(f"/v1/jobs/{job_id}/views").json() == {"cameras": [], "test": [], "renders": []}
     assert client.get(f"/v1/jobs/{job_id}/loops").json() == {"data": [], "report_url": None}
 
@@ -102,7 +102,7 @@ def test_images_outside_the_listed_folders_are_not_found(client: TestClient, fin
 
 
 def test_another_owners_views_do_not_exist(keyed_client: TestClient):
-    job_id = keyed_client.post("/v1/jobs", files=files_field(("a.png", image_bytes())), headers=auth(ALICE_KEY)).json()["id"]
+    job_id = keyed_client.post("/v1/jobs", files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1))), headers=auth(ALICE_KEY)).json()["id"]
     for path in ("views", "loops", "images/photos/a.png"):
         assert keyed_client.get(f"/v1/jobs/{job_id}/{path}", headers=auth(ALICE_KEY)).status_code == 200
         resp = keyed_client.get(f"/v1/jobs/{job_id}/{path}", headers=auth(BOB_KEY))

@@ -78,6 +78,7 @@ class Backend:
             list(images.references),
             refs,
             targets,
-            steps=request.parameters.num_inference_steps,
+            steps=request.parameters.num_inference_steps or self.sampling.steps,
             generator=self._runtime.generator(request.seed),
+            guidance=request.parameters.guidance_scale,
         )

@@ -99,6 +99,7 @@ class SevaSampling:
 
     Attributes:
         frames_per_forward: T frames in one forward (the model's 21).
+        steps: Euler steps of a request that names none (the reference's 50).
         cfg: multi-view CFG scale of a one-pass request.
         cfg_two_pass: (anchors, the rest) scales of a request too large for one forward; the
             reference recommends 3.0 / 2.0 for sparse input views.
@@ -114,6 +115,7 @@ class SevaSampling:
     """
 
     frames_per_forward: int = 21
+    steps: int = 50
     cfg: float = 2.0
     cfg_two_pass: tuple[float, float] = (3.0, 2.0)
     cfg_min: float = 1.2

@@ -56,6 +56,7 @@ def generate_views(
     targets: list[Camera],
     steps: int,
     generator: torch.Generator,
+    guidance: float | None = None,
 ) -> list[np.ndarray]:
     """The target views SEVA generates from the references.
 
@@ -63,6 +64,8 @@ def generate_views(
         reference_images: [H_r, W_r, 3] uint8 per reference.
         references, targets: their cameras (OpenCV, world-to-camera).
         steps: Euler steps per forward.
+        guidance: CFG scale of every forward; None: `sampling`'s (one pass: `cfg`; two passes:
+            `cfg_two_pass`).
     Returns:
         One [H_t, W_t, 3] uint8 image per target.
     """
@@ -80,7 +83,9 @@ def generate_views(
         order = forward.frames()
         is_input = torch.tensor([i < len(forward.inputs) for i in range(T)])
         images = torch.stack([frames[i] if i in frames else torch.zeros(3, H, W) for i in order])
-        if two_pass:
+        if guidance is not None:
+            cfg = guidance
+        elif two_pass:
             cfg = sampling.cfg_two_pass[0] if forward.first_pass else sampling.cfg_two_pass[1]
         else:
             cfg = sampling.cfg

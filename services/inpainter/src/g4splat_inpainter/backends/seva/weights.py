@@ -17,12 +17,19 @@ Layout, as the published parts come:
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from g4splat_inpainter.backends.checkpoint import (
+    check_module_file,
+    find_weights_file,
+    load_state_dict_file,
+    module_shapes,
+    read_json,
+)
+from g4splat_inpainter.backends.quiet import quiet_loading
 from g4splat_inpainter.backends.seva.config import UNET_CONFIG_FILE, SevaUNetConfig
 from g4splat_inpainter.backends.seva.unet import SevaUNet
 
@@ -72,51 +79,19 @@ TINY_VIT_CONFIG: dict[str, Any] = {
     "projection_dim": 32,
 }
 SIZES = ("tiny", "full")
+CLIP_TEXT_TOWER = ("text_model.", "text_projection.", "logit_scale", "vision_model.embeddings.position_ids")
+"""Tensors of a full CLIPModel file that the image encoder does not take (by design)."""
 
 
 def unet_file(folder: Path) -> Path | None:
     """The UNet checkpoint in `folder` (``model.safetensors`` first), or None."""
-    return next((Path(folder) / n for n in UNET_FILES if (Path(folder) / n).is_file()), None)
+    return find_weights_file(folder, [Path(n).stem for n in UNET_FILES])
 
 
 def expected_unet_shapes(config: SevaUNetConfig) -> dict[str, tuple[int, ...]]:
     """Key -> shape of the UNet's state dict, built on the meta device (no memory)."""
     with torch.device("meta"):
-        model = SevaUNet(config)
-    return {k: tuple(v.shape) for k, v in model.state_dict().items()}
-
-
-def _stored_shapes(path: Path) -> dict[str, tuple[int, ...]]:
-    from safetensors import safe_open
-
-    with safe_open(str(path), framework="pt") as f:
-        return {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}
-
-
-def _compare(path: Path, stored: dict, expected: dict, extra_allowed: bool = False) -> list[str]:
-    problems = []
-    for key in sorted(set(expected) - set(stored)):
-        problems.append(f"{path}: missing tensor {key!r} (expected shape {list(expected[key])})")
-    if not extra_allowed:
-        for key in sorted(set(stored) - set(expected)):
-            problems.append(f"{path}: unexpected tensor {key!r} (shape {list(stored[key])})")
-    for key in sorted(set(stored) & set(expected)):
-        if tuple(stored[key]) != tuple(expected[key]):
-            problems.append(
-                f"{path}: tensor {key!r} has shape {list(stored[key])}, expected {list(expected[key])}"
-            )
-    return problems
-
-
-def _read_config(path: Path, problems: list[str]) -> dict | None:
-    if not path.is_file():
-        problems.append(f"{path}: missing")
-        return None
-    try:
-        return json.loads(path.read_text())
-    except ValueError as exc:
-        problems.append(f"{path}: not JSON ({exc})")
-        return None
+        return module_shapes(SevaUNet(config))
 
 
 def _vae_on_meta(config: dict) -> Any:
@@ -144,13 +119,9 @@ def check_weights(folder: Path) -> list[str]:
         unet_config = SevaUNetConfig.for_folder(folder)
     except ValueError as exc:
         return [str(exc)]
-    path = unet_file(folder)
-    if path is None:
-        problems.append(f"{folder / UNET_FILES[0]}: missing (the SEVA UNet checkpoint)")
-    else:
-        problems += _compare(path, _stored_shapes(path), expected_unet_shapes(unet_config))
+    check_module_file(folder, [Path(n).stem for n in UNET_FILES], expected_unet_shapes(unet_config), problems)
 
-    vae_config = _read_config(folder / VAE_DIR / "config.json", problems)
+    vae_config = read_json(folder / VAE_DIR / "config.json", problems)
     if vae_config is not None:
         vae = _vae_on_meta(vae_config)
         if int(vae.config.latent_channels) != unet_config.out_channels:
@@ -158,14 +129,9 @@ def check_weights(folder: Path) -> list[str]:
                 f"{folder / VAE_DIR / 'config.json'}: latent_channels {vae.config.latent_channels} but the "
                 f"UNet generates {unet_config.out_channels}"
             )
-        weights = folder / VAE_DIR / VAE_WEIGHTS
-        if not weights.is_file():
-            problems.append(f"{weights}: missing")
-        else:
-            expected = {k: tuple(v.shape) for k, v in vae.state_dict().items()}
-            problems += _compare(weights, _stored_shapes(weights), expected)
+        check_module_file(folder / VAE_DIR, [Path(VAE_WEIGHTS).stem], module_shapes(vae), problems)
 
-    encoder_config = _read_config(folder / IMAGE_ENCODER_DIR / "config.json", problems)
+    encoder_config = read_json(folder / IMAGE_ENCODER_DIR / "config.json", problems)
     if encoder_config is not None:
         encoder = _image_encoder_on_meta(encoder_config)
         if int(encoder.config.projection_dim) != unet_config.context_dim:
@@ -173,27 +139,28 @@ def check_weights(folder: Path) -> list[str]:
                 f"{folder / IMAGE_ENCODER_DIR / 'config.json'}: projection_dim {encoder.config.projection_dim} "
                 f"but the UNet's context_dim is {unet_config.context_dim}"
             )
-        weights = folder / IMAGE_ENCODER_DIR / IMAGE_ENCODER_WEIGHTS
-        if not weights.is_file():
-            problems.append(f"{weights}: missing")
-        else:
-            expected = {k: tuple(v.shape) for k, v in encoder.state_dict().items() if "position_ids" not in k}
-            problems += _compare(weights, _stored_shapes(weights), expected, extra_allowed=True)
+        check_module_file(
+            folder / IMAGE_ENCODER_DIR,
+            [Path(IMAGE_ENCODER_WEIGHTS).stem, "pytorch_model"],
+            module_shapes(encoder),
+            problems,
+            ignore_prefixes=CLIP_TEXT_TOWER,
+        )
     return problems
 
 
 def load_models(folder: Path) -> tuple[SevaUNet, Any, Any]:
     """(UNet, VAE, image encoder) from a folder that passed `check_weights`, on the CPU."""
     from diffusers import AutoencoderKL
-    from safetensors.torch import load_file
     from transformers import CLIPVisionModelWithProjection
 
     folder = Path(folder)
     with torch.device("meta"):
         unet = SevaUNet(SevaUNetConfig.for_folder(folder))
-    unet.load_state_dict(load_file(str(unet_file(folder))), strict=True, assign=True)
-    vae = AutoencoderKL.from_pretrained(folder / VAE_DIR)
-    encoder = CLIPVisionModelWithProjection.from_pretrained(folder / IMAGE_ENCODER_DIR)
+    unet.load_state_dict(load_state_dict_file(unet_file(folder)), strict=True, assign=True)
+    with quiet_loading():
+        vae = AutoencoderKL.from_pretrained(folder / VAE_DIR)
+        encoder = CLIPVisionModelWithProjection.from_pretrained(folder / IMAGE_ENCODER_DIR)
     return unet, vae, encoder
 
 
@@ -242,8 +209,9 @@ def write_tiny_weights(folder: Path, seed: int = 0) -> None:
     save_file({k: v.contiguous() for k, v in unet.state_dict().items()}, str(partial))
     partial.replace(folder / UNET_FILES[0])
     unet.config.save(folder)
-    vae.save_pretrained(folder / VAE_DIR, safe_serialization=True)
-    encoder.save_pretrained(folder / IMAGE_ENCODER_DIR, safe_serialization=True)
+    with quiet_loading():
+        vae.save_pretrained(folder / VAE_DIR, safe_serialization=True)
+        encoder.save_pretrained(folder / IMAGE_ENCODER_DIR, safe_serialization=True)
 
 
 __all__ = ["UNET_CONFIG_FILE", "check_weights", "load_models", "random_models", "write_tiny_weights"]
