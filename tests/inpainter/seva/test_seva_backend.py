@@ -151,3 +151,13 @@ def test_working_size_keeps_the_aspect_within_the_models_576():
     assert working_size(80, 64, 576, 64) == (64, 64)
     assert working_size(480, 640, 576, 64) == (448, 576)
     assert working_size(32, 20, 576, 64) == (128, 64)
+
+
+def test_normalised_intrinsics_follow_sevas_half_pixel_centres():
+    """Our principal point (W-1)/2 is the image centre; SEVA's normalised one is then 0.5."""
+    from g4splat_inpainter.backends.seva.generate import normalised_K
+
+    camera = Camera(K=np.array([[40.0, 0, 39.5], [0, 40.0, 31.5], [0, 0, 1]]), width=80, height=64,
+                    world_to_camera=np.eye(4))  # fmt: skip
+    K = normalised_K(camera)
+    np.testing.assert_allclose(K, [[0.5, 0, 0.5], [0, 0.625, 0.5], [0, 0, 1]])

@@ -79,9 +79,10 @@ _CHARTS_TEST: dict[str, Any] = {"resolution": 32, "iterations": 10, "history_int
 
 # Generative loop. cpu: a 96-voxel grid and four 256 px views per loop, 600 iterations of
 # training per loop (minutes on two cores; the paper: 256 voxels, ten 512 px views, 7000).
-# test: three loops of two 64 px views and ten iterations; tens of training iterations leave
-# the surfels translucent (alpha about 0.01 to 0.05), so a pixel counts as seen from the mesh
-# test preset's alpha 0.01 and any unseen share qualifies a view.
+# test: three loops of two 64 px views, two denoising steps of a diffusion inpainter and ten
+# iterations; tens of training iterations leave the surfels translucent (alpha about 0.01 to
+# 0.05), so a pixel counts as seen from the mesh test preset's alpha 0.01 and any unseen share
+# qualifies a view.
 _GENERATIVE_CPU: dict[str, Any] = {
     "grid_resolution": 96,
     "width": 256,
@@ -99,6 +100,7 @@ _GENERATIVE_TEST: dict[str, Any] = {
     "width": 64,
     "height": 64,
     "views_per_loop": 2,
+    "inpaint_steps": 2,
     "loop_iterations": 10,
     "ellipse_views": 8,
     "max_planes": 3,

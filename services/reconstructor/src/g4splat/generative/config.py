@@ -93,6 +93,11 @@ class GenerativeConfig(BaseModel):
         "list use its last value (paper: 80, 80, 100).",
     )
     views_per_loop: int = Field(10, ge=1, description="At most this many novel views are inpainted per loop.")
+    inpaint_steps: int | None = Field(
+        None,
+        ge=1,
+        description="Denoising steps of the diffusion inpainters; None: each backend's own (See3D and SEVA: 50).",
+    )
     min_invisible: float = Field(
         0.05,
         ge=0.0,

@@ -373,6 +373,8 @@ class GenerativeLoopStage:
     ) -> InpaintOutput:
         """One request for all `targets` (camera, render, seen), the training photos (at
         training resolution) as references."""
+        from g4splat_shared.inpaint_protocol import InpaintParameters
+
         from g4splat.inpaint.client import InpaintTarget, InpaintView, current_inpaint_client
 
         downscale = ctx.config.train.downscale
@@ -385,6 +387,7 @@ class GenerativeLoopStage:
             ctx.seed + self.index,
             [InpaintTarget(image=image, seen=seen, camera=camera) for camera, image, seen in targets],
             references,
+            InpaintParameters(num_inference_steps=ctx.config.generative.inpaint_steps),
         )
 
     # ---- 4. depth, planes, colours of the generated views ------------------------------------
