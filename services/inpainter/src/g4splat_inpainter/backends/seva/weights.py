@@ -17,6 +17,7 @@ Layout, as the published parts come:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -109,6 +110,26 @@ def _image_encoder_on_meta(config: dict) -> Any:
         return CLIPVisionModelWithProjection(CLIPVisionConfig(**vision))
 
 
+def _check_part(
+    folder: Path,
+    build_on_meta: Callable[[dict], Any],
+    must_match: tuple[str, int, str],
+    stems: list[str],
+    problems: list[str],
+    ignore_prefixes: tuple[str, ...] = (),
+) -> None:
+    """Check a sub-model folder (config.json + weights) against the model its config builds, and
+    one config field (name, value, what it must equal) against the UNet."""
+    config = read_json(folder / "config.json", problems)
+    if config is None:
+        return
+    model = build_on_meta(config)
+    field, wanted, what = must_match
+    if int(getattr(model.config, field)) != wanted:
+        problems.append(f"{folder / 'config.json'}: {field} {getattr(model.config, field)} but {what} is {wanted}")
+    check_module_file(folder, stems, module_shapes(model), problems, ignore_prefixes=ignore_prefixes)
+
+
 def check_weights(folder: Path) -> list[str]:
     """Every problem of a SEVA weights folder, each naming the file and the tensor; [] = usable."""
     folder = Path(folder)
@@ -121,31 +142,14 @@ def check_weights(folder: Path) -> list[str]:
         return [str(exc)]
     check_module_file(folder, [Path(n).stem for n in UNET_FILES], expected_unet_shapes(unet_config), problems)
 
-    vae_config = read_json(folder / VAE_DIR / "config.json", problems)
-    if vae_config is not None:
-        vae = _vae_on_meta(vae_config)
-        if int(vae.config.latent_channels) != unet_config.out_channels:
-            problems.append(
-                f"{folder / VAE_DIR / 'config.json'}: latent_channels {vae.config.latent_channels} but the "
-                f"UNet generates {unet_config.out_channels}"
-            )
-        check_module_file(folder / VAE_DIR, [Path(VAE_WEIGHTS).stem], module_shapes(vae), problems)
-
-    encoder_config = read_json(folder / IMAGE_ENCODER_DIR / "config.json", problems)
-    if encoder_config is not None:
-        encoder = _image_encoder_on_meta(encoder_config)
-        if int(encoder.config.projection_dim) != unet_config.context_dim:
-            problems.append(
-                f"{folder / IMAGE_ENCODER_DIR / 'config.json'}: projection_dim {encoder.config.projection_dim} "
-                f"but the UNet's context_dim is {unet_config.context_dim}"
-            )
-        check_module_file(
-            folder / IMAGE_ENCODER_DIR,
-            [Path(IMAGE_ENCODER_WEIGHTS).stem, "pytorch_model"],
-            module_shapes(encoder),
-            problems,
-            ignore_prefixes=CLIP_TEXT_TOWER,
-        )
+    _check_part(
+        folder / VAE_DIR, _vae_on_meta, ("latent_channels", unet_config.out_channels, "the UNet's out_channels"),
+        [Path(VAE_WEIGHTS).stem], problems,
+    )  # fmt: skip
+    _check_part(
+        folder / IMAGE_ENCODER_DIR, _image_encoder_on_meta, ("projection_dim", unet_config.context_dim, "the UNet's context_dim"),
+        [Path(IMAGE_ENCODER_WEIGHTS).stem, "pytorch_model"], problems, ignore_prefixes=CLIP_TEXT_TOWER,
+    )  # fmt: skip
     return problems
 
 
