@@ -168,19 +168,19 @@ class AutoencoderKL(nn.Module):
         self.quant_conv = nn.Conv2d(2 * config.z_channels, 2 * config.embed_dim, 1)
         self.post_quant_conv = nn.Conv2d(config.embed_dim, config.z_channels, 1)
 
-    def encode(self, images: torch.Tensor, noise: torch.Tensor | None = None) -> torch.Tensor:
+    def encode(self, images: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
         """[N, 3, H, W] in [-1, 1] -> [N, embed_dim, H/f, W/f] scaled latents.
 
-        With `noise` ([N, embed_dim, H/f, W/f] standard normal) the latent is a sample of the
-        posterior, as the reference draws it; without, its mean.
+        With a (CPU) `generator` each latent is a sample of the posterior, drawn frame by frame
+        as the reference draws it; without, the posterior mean.
         """
         latents = []
         for index in range(images.shape[0]):
             moments = self.quant_conv(self.encoder(images[index : index + 1]))
             mean, logvar = moments.chunk(2, dim=1)
-            if noise is not None:
+            if generator is not None:
                 std = torch.exp(0.5 * logvar.clamp(-30.0, 20.0))
-                mean = mean + std * noise[index : index + 1].to(mean)
+                mean = mean + std * torch.randn(mean.shape, generator=generator).to(mean)
             latents.append(mean)
         return torch.cat(latents) * self.config.scale_factor
 

@@ -37,7 +37,9 @@ class UNetConfig(_Frozen):
     num_head_channels: int = Field(64, description="Channels per attention head.")
     transformer_depth: int = Field(1, description="Transformer blocks per attention layer.")
     context_dim: int = Field(1024, description="Width of the text and image tokens.")
-    init_attn_heads: int = Field(8, description="Heads of the temporal attention after the input convolution.")
+    init_attn_heads: int = Field(
+        8, description="Heads of the temporal attention after the input convolution (a constant of the reference)."
+    )
     default_fs: int = Field(10, description="Frame stride the fps embedding sees when none is given.")
 
 
@@ -183,11 +185,10 @@ TINY = ViewCrafterConfig(
         attention_resolutions=(1, 2),
         num_head_channels=16,
         context_dim=32,
-        init_attn_heads=2,
     ),
     autoencoder=AutoencoderConfig(ch=32, ch_mult=(1, 1, 1, 1), num_res_blocks=1),
     text=TextTowerConfig(vocab_size=514, width=32, layers=2, heads=2, embed_dim=16),
-    vision=VisionTowerConfig(image_size=32, patch_size=8, width=64, layers=2, heads=2, embed_dim=16),
+    vision=VisionTowerConfig(patch_size=56, width=64, layers=2, heads=2, embed_dim=16),
     resampler=ResamplerConfig(
         dim=32, depth=1, dim_head=16, heads=2, num_queries=4, embedding_dim=64, output_dim=32, ff_mult=2, video_length=4
     ),

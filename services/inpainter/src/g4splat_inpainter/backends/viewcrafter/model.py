@@ -91,8 +91,7 @@ class ViewCrafterModel(nn.Module):
         f = config.latent_factor
         latent_shape = (b * t, config.autoencoder.embed_dim, h // f, w // f)
         frames = video.transpose(1, 2).reshape(b * t, 3, h, w).to(device, dtype)
-        posterior_noise = torch.randn(latent_shape, generator=generator)
-        cond_latents = self.first_stage_model.encode(frames, posterior_noise.to(device))
+        cond_latents = self.first_stage_model.encode(frames, generator)
         cond_latents = cond_latents.reshape(b, t, *latent_shape[1:]).transpose(1, 2)
 
         first = video[:, :, 0].to(device, dtype)
@@ -100,7 +99,7 @@ class ViewCrafterModel(nn.Module):
         uncond = torch.cat([uncond_text.to(dtype), self.image_context(torch.zeros_like(first))], dim=1)
         fs = torch.full((b,), config.sampling.frame_stride, dtype=torch.long, device=device)
 
-        plan = ddim_plan(self.alphas_cumprod, self.scale_arr, steps, config.sampling.eta)
+        plan = ddim_plan(dict(self.named_buffers(recurse=False)), steps, config.sampling.eta)
         shape = cond_latents.shape
         x = torch.randn(shape, generator=generator).to(device, torch.float32)
         for done, index in enumerate(reversed(range(plan.steps))):

@@ -87,19 +87,19 @@ def trailing_timesteps(steps: int, timesteps: int = 1000) -> np.ndarray:
 
 @dataclass(frozen=True)
 class DDIMPlan:
-    """Per-step constants of a DDIM run, indexed by step (0 = the least noisy).
+    """Per-step constants of a DDIM run, indexed by step (0 = the least noisy), float32 as the
+    reference computes its updates (its first trailing step's direction term is the float32
+    residue of 1 - alpha_prev - sigma^2, which is 0 in exact arithmetic).
 
     Attributes:
         timesteps: [S] int64 model timesteps, ascending.
-        alphas: [S] cumulative alpha at each step.
-        alphas_prev: [S] cumulative alpha of the step the update lands on.
+        alphas_prev: [S] cumulative alpha of the step each update lands on.
         sigmas: [S] noise added by each update (eta scales it).
         sqrt_alphas: [S], sqrt_one_minus_alphas: [S] at each step's timestep.
         rescale: [S] ratio of the dynamic latent scales between landing and current step.
     """
 
     timesteps: torch.Tensor
-    alphas: torch.Tensor
     alphas_prev: torch.Tensor
     sigmas: torch.Tensor
     sqrt_alphas: torch.Tensor
@@ -111,32 +111,34 @@ class DDIMPlan:
         return int(self.timesteps.shape[0])
 
 
-def ddim_plan(alphas_cumprod: torch.Tensor, scale_arr: torch.Tensor | None, steps: int, eta: float) -> DDIMPlan:
-    """The constants of `steps` trailing DDIM steps on a schedule.
+def ddim_plan(buffers: dict[str, torch.Tensor], steps: int, eta: float) -> DDIMPlan:
+    """The constants of `steps` trailing DDIM steps.
 
     Args:
-        alphas_cumprod: [T] cumulative alphas (the model's buffer).
-        scale_arr: [T'] dynamic latent rescale (None: no rescale).
+        buffers: the schedule tensors (`schedule_buffers`, or a loaded model's buffers):
+            `alphas_cumprod`, `sqrt_alphas_cumprod`, `sqrt_one_minus_alphas_cumprod` [T] and
+            `scale_arr` [T'] (absent: no dynamic rescale).
         steps: DDIM steps.
         eta: 0 deterministic, 1 the release's default.
     """
-    acp = alphas_cumprod.double().cpu()
+    acp = buffers["alphas_cumprod"].float().cpu()
     ts = torch.from_numpy(trailing_timesteps(steps, acp.shape[0]).copy())
     alphas = acp[ts]
     alphas_prev = torch.cat([acp[:1], acp[ts[:-1]]])
-    sigmas = eta * torch.sqrt((1 - alphas_prev) / (1 - alphas) * (1 - alphas / alphas_prev))
+    a, prev = alphas.double(), alphas_prev.double()
+    sigmas = (eta * torch.sqrt((1 - prev) / (1 - a) * (1 - a / prev))).float()
+    scale_arr = buffers.get("scale_arr")
     if scale_arr is None:
         rescale = torch.ones_like(alphas)
     else:
-        scales = scale_arr.double().cpu()[ts]
-        rescale = torch.cat([scale_arr.double().cpu()[:1], scales[:-1]]) / scales
+        scales = scale_arr.float().cpu()
+        rescale = torch.cat([scales[:1], scales[ts][:-1]]) / scales[ts]
     return DDIMPlan(
         timesteps=ts,
-        alphas=alphas,
         alphas_prev=alphas_prev,
         sigmas=sigmas,
-        sqrt_alphas=acp[ts].sqrt(),
-        sqrt_one_minus_alphas=(1 - acp[ts]).sqrt(),
+        sqrt_alphas=buffers["sqrt_alphas_cumprod"].float().cpu()[ts],
+        sqrt_one_minus_alphas=buffers["sqrt_one_minus_alphas_cumprod"].float().cpu()[ts],
         rescale=rescale,
     )
 
@@ -164,21 +166,22 @@ def ddim_step(x: torch.Tensor, v: torch.Tensor, plan: DDIMPlan, index: int, nois
     """One DDIM update from step `index` with a v-prediction.
 
     Args:
-        x: [B, ...] latents at `plan.timesteps[index]`.
-        v: [B, ...] the (guided) v-prediction.
+        x: [B, ...] float32 latents at `plan.timesteps[index]`.
+        v: [B, ...] float32 (guided) v-prediction.
         index: the step, counting from the least noisy.
         noise: [B, ...] standard normal noise (needed when the step's sigma is not 0).
     Returns:
         [B, ...] latents at the previous step.
     """
-    a, b = float(plan.sqrt_alphas[index]), float(plan.sqrt_one_minus_alphas[index])
+    at = lambda values: values[index].to(x.device)  # noqa: E731
+    a, b = at(plan.sqrt_alphas), at(plan.sqrt_one_minus_alphas)
     eps = a * v + b * x
-    pred_x0 = (a * x - b * v) * float(plan.rescale[index])
-    alpha_prev, sigma = float(plan.alphas_prev[index]), float(plan.sigmas[index])
-    # The first trailing step has sigma^2 = 1 - alpha_prev; rounding must not make this negative.
-    direction = max(1.0 - alpha_prev - sigma**2, 0.0) ** 0.5 * eps
-    out = alpha_prev**0.5 * pred_x0 + direction
-    if sigma > 0:
+    pred_x0 = (a * x - b * v) * at(plan.rescale)
+    alpha_prev, sigma = at(plan.alphas_prev), at(plan.sigmas)
+    # Clamped: rounding must never make the first trailing step's direction term NaN.
+    direction = (1.0 - alpha_prev - sigma**2).clamp(min=0).sqrt() * eps
+    out = alpha_prev.sqrt() * pred_x0 + direction
+    if float(sigma) > 0:
         if noise is None:
             raise ValueError("a stochastic DDIM step (eta > 0) needs noise")
         out = out + sigma * noise.to(out)
