@@ -12,6 +12,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from g4splat_inpainter.backends.see3d.unet import FeedForward
 from g4splat_inpainter.backends.viewcrafter.config import TEXT_TOKENS
 
 
@@ -71,27 +72,6 @@ class CrossAttention(nn.Module):
             image = context[:, TEXT_TOKENS:]
             out = out + multihead_attention(q, self.to_k_ip(image), self.to_v_ip(image), self.heads)
         return self.to_out(out)
-
-
-class GEGLU(nn.Module):
-    def __init__(self, dim_in: int, dim_out: int) -> None:
-        super().__init__()
-        self.proj = nn.Linear(dim_in, dim_out * 2)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        value, gate = self.proj(x).chunk(2, dim=-1)
-        return value * F.gelu(gate)
-
-
-class FeedForward(nn.Module):
-    """GEGLU feed-forward, 4x wide."""
-
-    def __init__(self, dim: int, mult: int = 4) -> None:
-        super().__init__()
-        self.net = nn.Sequential(GEGLU(dim, dim * mult), nn.Dropout(0.0), nn.Linear(dim * mult, dim))
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x)
 
 
 class BasicTransformerBlock(nn.Module):

@@ -20,7 +20,8 @@ from g4splat_inpainter.backends.base import BackendUnavailable, checked_weights_
 from g4splat_inpainter.backends.viewcrafter.config import ViewCrafterConfig, preset, read_config
 from g4splat_inpainter.backends.viewcrafter.model import ViewCrafterModel, init_random
 from g4splat_inpainter.backends.viewcrafter.schedule import schedule_buffers
-from g4splat_inpainter.backends.viewcrafter.tokenizer import TOKENIZER_DIR, PromptTokenizer, write_byte_level_tokenizer
+from g4splat_inpainter.backends.see3d.weights import write_tokenizer
+from g4splat_inpainter.backends.viewcrafter.tokenizer import TOKENIZER_DIR, PromptTokenizer
 from g4splat_inpainter.backends.viewcrafter.video import clip_frames, plan_clips, to_target
 from g4splat_inpainter.backends.viewcrafter.weights import check_weights, checkpoint_file, read_state_dict
 from g4splat_inpainter.runtime import RuntimeOptions
@@ -56,7 +57,7 @@ class Backend:
         path = checkpoint_file(folder, config)
         with torch.device("meta"):
             model = ViewCrafterModel(config)
-        model.load_state_dict(read_state_dict(path, mmap=True), strict=True, assign=True)
+        model.load_state_dict(read_state_dict(path), strict=True, assign=True)
         self._install(model, PromptTokenizer(folder / TOKENIZER_DIR), runtime)
         log.info("viewcrafter %s loaded from %s on %s", config.variant, path, runtime.device)
 
@@ -73,7 +74,8 @@ class Backend:
             getattr(model, name).copy_(value)
         init_random(model, seed)
         with tempfile.TemporaryDirectory() as folder:
-            tokenizer = PromptTokenizer(write_byte_level_tokenizer(Path(folder)))
+            write_tokenizer(Path(folder))
+            tokenizer = PromptTokenizer(Path(folder))
         backend._install(model, tokenizer, runtime)
         return backend
 
@@ -110,8 +112,8 @@ class Backend:
                 video,
                 text,
                 uncond,
-                steps=request.parameters.num_inference_steps,
-                guidance_scale=request.parameters.guidance_scale,
+                steps=request.parameters.num_inference_steps or config.sampling.steps,
+                guidance_scale=_or(request.parameters.guidance_scale, config.sampling.guidance_scale),
                 generator=generator,
             )
             generated = out[0].permute(1, 2, 3, 0).cpu().numpy()
@@ -119,3 +121,7 @@ class Backend:
                 completed[target] = to_target(generated[position], images.targets[target], images.seen[target])
             log.info("viewcrafter request %s: clip %d/%d done", request.request_id, number + 1, len(clips))
         return [image for image in completed if image is not None]
+
+
+def _or(value: float | None, default: float) -> float:
+    return default if value is None else value

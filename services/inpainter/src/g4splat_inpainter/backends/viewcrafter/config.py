@@ -104,12 +104,11 @@ class ScheduleConfig(_Frozen):
 
 
 class SamplingConfig(_Frozen):
-    """The reference's inference flags (`configs/infer_config.py`).
+    """The reference's inference flags (`configs/infer_config.py`); a request's
+    `num_inference_steps` and `guidance_scale`, when set, override `steps` and `guidance_scale`."""
 
-    The step count (50) and the guidance scale (7.5) come with each request
-    (`InpaintParameters`), whose defaults are the reference's.
-    """
-
+    steps: int = Field(50, ge=1, description="DDIM steps.")
+    guidance_scale: float = Field(7.5, ge=0, description="Text and image classifier-free guidance.")
     eta: float = Field(1.0, ge=0, description="DDIM eta (1.0: as stochastic as DDPM, the release's default).")
     guidance_rescale: float = Field(0.7, ge=0, le=1, description="Guidance rescale (Lin et al. 2024, sec. 3.4).")
     frame_stride: int = Field(10, description="The fps condition of the UNet ('Fixed' in the release).")
@@ -192,6 +191,8 @@ TINY = ViewCrafterConfig(
     resampler=ResamplerConfig(
         dim=32, depth=1, dim_head=16, heads=2, num_queries=4, embedding_dim=64, output_dim=32, ff_mult=2, video_length=4
     ),
+    # A smoke-test model: ten steps keep the test preset's loops within seconds on a CPU.
+    sampling=SamplingConfig(steps=10),
 )
 
 

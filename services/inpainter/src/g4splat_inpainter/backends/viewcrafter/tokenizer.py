@@ -3,13 +3,12 @@ zero padding to 77 (truncated with the end token kept).
 
 The BPE tables are the CLIP ones (`vocab.json`, `merges.txt` in the weights folder's
 ``tokenizer/``, as in OpenCLIP's and Stable Diffusion 2's Hugging Face repositories), read by
-transformers' `CLIPTokenizer`. A tokenizer with only the byte-level tokens (no merges) gives
-valid ids for any vocabulary size; the tiny models use it.
+transformers' `CLIPTokenizer`. The tiny models use the merge-free byte-level one of
+`see3d.weights.write_tokenizer`, whose ids are valid for any vocabulary size.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import torch
@@ -37,28 +36,3 @@ class PromptTokenizer:
             tokens[-1] = self._bpe.eos_token_id
             ids[row, : len(tokens)] = torch.tensor(tokens)
         return ids
-
-
-def byte_level_vocabulary() -> list[str]:
-    """The 256 byte symbols of CLIP's BPE, each also as a word end, then the two special
-    tokens: the first 512 entries of CLIP's vocabulary, in its order."""
-    symbols = byte_symbols()
-    return symbols + [s + "</w>" for s in symbols] + [START, END]
-
-
-def byte_symbols() -> list[str]:
-    """The characters byte-level BPE writes for the bytes, in CLIP's vocabulary order: the
-    printable Latin-1 bytes as themselves, then the other 68 bytes as code points 256.. (GPT-2's
-    table)."""
-    printable = [*range(ord("!"), ord("~") + 1), *range(ord("¡"), ord("¬") + 1), *range(ord("®"), ord("ÿ") + 1)]
-    return [chr(b) for b in printable] + [chr(256 + n) for n in range(256 - len(printable))]
-
-
-def write_byte_level_tokenizer(folder: Path) -> Path:
-    """Write a merge-free CLIP tokenizer (514 tokens) into `folder`; returns it."""
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    vocab = {token: index for index, token in enumerate(byte_level_vocabulary())}
-    (folder / "vocab.json").write_text(json.dumps(vocab, ensure_ascii=False))
-    (folder / "merges.txt").write_text("#version: 0.2\n")
-    return folder

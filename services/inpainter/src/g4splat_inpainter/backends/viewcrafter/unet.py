@@ -16,6 +16,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from g4splat_inpainter.backends.see3d.unet import Downsample, Upsample
 from g4splat_inpainter.backends.viewcrafter.attention import SpatialTransformer, TemporalTransformer
 from g4splat_inpainter.backends.viewcrafter.config import TEXT_TOKENS, UNetConfig
 
@@ -86,24 +87,6 @@ class ResBlock(nn.Module):
         h = h + self.emb_layers(emb).type(h.dtype)[..., None, None]
         h = self.skip_connection(x) + self.out_layers(h)
         return _per_clip(self.temopral_conv, h, clips)
-
-
-class Downsample(nn.Module):
-    def __init__(self, channels: int) -> None:
-        super().__init__()
-        self.op = nn.Conv2d(channels, channels, 3, stride=2, padding=1)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.op(x)
-
-
-class Upsample(nn.Module):
-    def __init__(self, channels: int) -> None:
-        super().__init__()
-        self.conv = nn.Conv2d(channels, channels, 3, padding=1)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.conv(F.interpolate(x, scale_factor=2.0, mode="nearest"))
 
 
 def _per_clip(layer: nn.Module, x: torch.Tensor, clips: int) -> torch.Tensor:

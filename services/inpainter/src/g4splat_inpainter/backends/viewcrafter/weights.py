@@ -20,6 +20,8 @@ from pathlib import Path
 
 import torch
 
+from g4splat_inpainter.backends.checkpoint import compare_shapes, load_state_dict_file, module_shapes, tensor_shapes
+from g4splat_inpainter.backends.see3d.weights import write_tokenizer
 from g4splat_inpainter.backends.viewcrafter.config import (
     CHECKPOINT,
     CONFIG_FILE,
@@ -29,17 +31,9 @@ from g4splat_inpainter.backends.viewcrafter.config import (
     read_config,
 )
 from g4splat_inpainter.backends.viewcrafter.model import ViewCrafterModel, init_random
-from g4splat_inpainter.backends.viewcrafter.tokenizer import TOKENIZER_DIR, TOKENIZER_FILES, write_byte_level_tokenizer
+from g4splat_inpainter.backends.viewcrafter.tokenizer import TOKENIZER_DIR, TOKENIZER_FILES
 
 SAFETENSORS = "model.safetensors"
-# Most problems listed per kind before the rest are counted (a wrong variant gives thousands).
-MAX_LISTED = 20
-
-Shapes = dict[str, tuple[int, ...]]
-
-
-class UnsafeCheckpoint(Exception):
-    """The checkpoint holds objects that `weights_only` loading refuses."""
 
 
 def checkpoint_file(folder: Path, config: ViewCrafterConfig) -> Path | None:
@@ -50,55 +44,42 @@ def checkpoint_file(folder: Path, config: ViewCrafterConfig) -> Path | None:
     return None
 
 
-def read_state_dict(path: Path, mmap: bool = True) -> dict[str, torch.Tensor]:
-    """The tensors of a safetensors file or of a (Lightning) checkpoint's `state_dict`.
+def _unsafe(path: Path, exc: Exception) -> str | None:
+    """The refusal message when `exc` is `weights_only` loading refusing an object, else None."""
+    if "weights_only" not in str(exc) and "Unsupported global" not in str(exc):
+        return None
+    return (
+        f"{path}: holds objects beyond tensors, which are not unpickled here; convert it once on a trusted "
+        f"machine to {SAFETENSORS} (its state_dict; see the README's ViewCrafter weights)"
+    )
+
+
+def read_state_dict(path: Path) -> dict[str, torch.Tensor]:
+    """The tensors of ``model.safetensors`` or of a (Lightning) checkpoint's `state_dict`, the
+    latter memory-mapped and read with `weights_only`.
 
     Raises:
-        UnsafeCheckpoint: the torch file holds more than tensors and plain containers.
+        ValueError: the checkpoint holds more than tensors and plain containers.
     """
     path = Path(path)
     if path.suffix == ".safetensors":
-        from safetensors.torch import load_file
-
-        return load_file(str(path))
+        return load_state_dict_file(path)
     try:
-        state = torch.load(path, map_location="cpu", mmap=mmap, weights_only=True)
+        state = torch.load(path, map_location="cpu", mmap=True, weights_only=True)
     except Exception as exc:
-        if "weights_only" not in str(exc) and "Unsupported global" not in str(exc):
+        message = _unsafe(path, exc)
+        if message is None:
             raise
-        raise UnsafeCheckpoint(
-            f"{path}: holds objects beyond tensors, which are not unpickled here; convert it once on a "
-            f"trusted machine to {SAFETENSORS} (docs: ViewCrafter weights)"
-        ) from exc
+        raise ValueError(message) from exc
     if isinstance(state, Mapping) and isinstance(state.get("state_dict"), Mapping):
         state = state["state_dict"]
     return {name: value for name, value in state.items() if isinstance(value, torch.Tensor)}
 
 
-def expected_shapes(config: ViewCrafterConfig) -> Shapes:
+def expected_shapes(config: ViewCrafterConfig) -> dict[str, tuple[int, ...]]:
     """Name -> shape of the model's state dict (built on the meta device)."""
     with torch.device("meta"):
-        model = ViewCrafterModel(config)
-    return {name: tuple(value.shape) for name, value in model.state_dict().items()}
-
-
-def compare_shapes(file: Path, found: Shapes, expected: Shapes) -> list[str]:
-    """Every difference between `found` (the file's tensors) and `expected`, naming the file."""
-    groups = [
-        [f"{file}: missing tensor {k} (expected {list(expected[k])})" for k in sorted(expected) if k not in found],
-        [f"{file}: unexpected tensor {k} {list(found[k])}" for k in sorted(found) if k not in expected],
-        [
-            f"{file}: tensor {k} has shape {list(found[k])}, expected {list(expected[k])}"
-            for k in sorted(expected)
-            if k in found and tuple(found[k]) != tuple(expected[k])
-        ],
-    ]
-    problems = []
-    for group in groups:
-        problems += group[:MAX_LISTED]
-        if len(group) > MAX_LISTED:
-            problems.append(f"{file}: ... and {len(group) - MAX_LISTED} more like the above")
-    return problems
+        return module_shapes(ViewCrafterModel(config))
 
 
 def check_weights(folder: Path) -> list[str]:
@@ -118,11 +99,9 @@ def check_weights(folder: Path) -> list[str]:
     if path is None:
         return [f"{folder}: missing weights file ({config.checkpoint_file} or {SAFETENSORS})", *problems]
     try:
-        found = {name: tuple(t.shape) for name, t in read_state_dict(path).items()}
-    except UnsafeCheckpoint as exc:
-        return [str(exc), *problems]
+        found = tensor_shapes(path)
     except Exception as exc:  # a truncated or foreign file: say which and why
-        return [f"{path}: unreadable ({type(exc).__name__}: {exc})", *problems]
+        return [_unsafe(path, exc) or f"{path}: unreadable ({type(exc).__name__}: {exc})", *problems]
     return compare_shapes(path, found, expected_shapes(config)) + problems
 
 
@@ -137,5 +116,5 @@ def write_tiny_weights(folder: Path, seed: int = 0) -> None:
     temporary = folder / f".{CHECKPOINT}.tmp"
     torch.save(checkpoint, temporary)
     temporary.replace(folder / CHECKPOINT)
-    write_byte_level_tokenizer(folder / TOKENIZER_DIR)
+    write_tokenizer(folder / TOKENIZER_DIR)
     (folder / CONFIG_FILE).write_text(TINY.model_dump_json(indent=2) + "\n")
