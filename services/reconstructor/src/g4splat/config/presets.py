@@ -82,9 +82,10 @@ _CHARTS_TEST: dict[str, Any] = {"resolution": 32, "iterations": 10, "history_int
 
 # Generative loop. cpu: a 96-voxel grid and four 256 px views per loop, 600 iterations of
 # training per loop (minutes on two cores; the paper: 256 voxels, ten 512 px views, 7000).
-# test: three loops of two 64 px views and ten iterations; tens of training iterations leave
-# the surfels translucent (alpha about 0.01 to 0.05), so a pixel counts as seen from the mesh
-# test preset's alpha 0.01 and any unseen share qualifies a view.
+# test: three loops of two 64 px views, two denoising steps of a diffusion inpainter and ten
+# iterations; tens of training iterations leave the surfels translucent (alpha about 0.01 to
+# 0.05), so a pixel counts as seen from the mesh test preset's alpha 0.01 and any unseen share
+# qualifies a view.
 _GENERATIVE_CPU: dict[str, Any] = {
     "grid_resolution": 96,
     "width": 256,
@@ -102,6 +103,7 @@ _GENERATIVE_TEST: dict[str, Any] = {
     "width": 64,
     "height": 64,
     "views_per_loop": 2,
+    "inpaint_steps": 2,
     "loop_iterations": 10,
     "ellipse_views": 8,
     "max_planes": 3,
@@ -112,11 +114,14 @@ _GENERATIVE_TEST: dict[str, Any] = {
     "max_covisibility": 1.0,
 }
 
+# Single photo: test generates six views in two denoising steps (tiny random models, seconds).
+_SINGLE_VIEW_TEST: dict[str, Any] = {"views": 6, "steps": 2}
+
 PRESETS: dict[Preset, dict[str, Any]] = {
     # The paper preset is the GPU budget: gsplat rasterizes there (cpu/test keep the native CPU one).
     Preset.PAPER: {"raster": {"backend": "gsplat"}},
     Preset.CPU: {"depth_init": _DEPTH_INIT_CPU, "charts": _CHARTS_CPU, "train": _TRAIN_CPU, "mesh": _MESH_CPU, "ingest": _INGEST_CPU, "generative": _GENERATIVE_CPU},
-    Preset.TEST: {"depth_init": _DEPTH_INIT_TEST, "charts": _CHARTS_TEST, "eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST, "mesh": _MESH_TEST, "poses": _POSES_TEST, "ingest": _INGEST_TEST, "planes": _PLANES_TEST, "generative": _GENERATIVE_TEST},
+    Preset.TEST: {"depth_init": _DEPTH_INIT_TEST, "charts": _CHARTS_TEST, "eval": {"samples": 20_000, "normal_samples": 20_000}, "train": _TRAIN_TEST, "mesh": _MESH_TEST, "poses": _POSES_TEST, "ingest": _INGEST_TEST, "planes": _PLANES_TEST, "generative": _GENERATIVE_TEST, "single_view": _SINGLE_VIEW_TEST},
 }
 
 
