@@ -8,7 +8,7 @@ import pytest
 from fixtures import box_room
 from g4splat_shared.enums import Preset
 
-from g4splat.bench.observed_limit import observed_limit_run
+from g4splat.bench._observed_limit import observed_limit_run
 from g4splat.pipeline.reconstruct import job_config
 
 

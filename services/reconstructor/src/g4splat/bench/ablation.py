@@ -90,8 +90,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def observed_limit_row(args: argparse.Namespace, scenes: list[tuple[str, int]], preset: Preset) -> dict[str, Any]:
-    """The observed-limit row (`g4splat.bench.observed_limit`) over `scenes`, beside the methods."""
-    from g4splat.bench.observed_limit import ROW_LABEL, observed_limit_run
+    """The observed-limit row (`g4splat.bench._observed_limit`) over `scenes`, beside the methods."""
+    from g4splat.bench._observed_limit import ROW_LABEL, observed_limit_run
     from g4splat.bench.recon import MESH_KEYS
     from g4splat.pipeline.reconstruct import job_config
 
