@@ -166,3 +166,15 @@ def test_the_floor_is_the_lowest_level_not_the_table_tops():
     heights = np.concatenate([rng.normal(0.0, 0.005, 300), rng.normal(0.72, 0.005, 900), rng.uniform(-0.6, -0.2, 20)])
     assert lowest_level(heights, 0.03) == pytest.approx(0.0, abs=0.01)
     assert lowest_level(heights[:100], 0.03) is None
+
+
+def test_measured_floor_pixels_outside_the_handheld_band_do_not_place_the_floor():
+    config = LayoutConfig()
+    centres = np.array([[0, 0, 1.4], [1, 0, 1.6]])
+    # Many seat and table pixels at 0.42 m, a few true floor pixels at 0: the band keeps the floor.
+    pixels = np.concatenate([np.full(2000, 0.42), np.full(300, 0.0)])
+    heights, source = room_heights(_planes(), centres, UP, config, 1.0, measured_floor=pixels)
+    assert source == "measured floor pixels" and heights.floor == pytest.approx(0.0)
+    # Only table tops: camera heights instead.
+    heights, source = room_heights(_planes(), centres, UP, config, 1.0, measured_floor=np.full(2000, 0.42))
+    assert source == "camera heights"

@@ -109,11 +109,26 @@ class LayoutConfig(BaseModel):
         description="Confidence factor of a piece whose offset comes from the connected area of its "
         "orientation (it touches neither floor nor ceiling itself).",
     )
+    edge_band: float = Field(
+        0.05,
+        ge=0.0,
+        le=1.0,
+        description="Floor (ceiling) areas that place walls must reach this share of the image height "
+        "from its bottom (top) edge: the floor runs under the camera, a table top does not.",
+    )
+    detached_confidence: float = Field(
+        0.5, ge=0.0, le=1.0, description="Confidence factor of floor and ceiling areas that do not."
+    )
     box_tolerance: float = Field(
         0.03,
         ge=0.0,
         description="Layout depth beyond the room's box (floor, ceiling, outermost walls) by more "
         "than this fraction is a labelling error and is dropped.",
+    )
+    camera_height_range_m: tuple[float, float] = Field(
+        (1.1, 1.9),
+        description="Metres the floor lies below the cameras' median height in a handheld capture: "
+        "measured pixels labelled floor outside this band (table tops, seats) do not place it.",
     )
     assumed_camera_height_m: float = Field(
         1.45,

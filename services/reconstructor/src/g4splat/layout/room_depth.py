@@ -192,6 +192,22 @@ def ray_plane_z(centre: np.ndarray, directions: np.ndarray, normal: np.ndarray, 
     return np.where(np.isfinite(z) & (z > 0), z, np.nan)
 
 
+def attached_to_edge(mask: np.ndarray, *, bottom: bool, band: float) -> np.ndarray:
+    """[H, W] bool: the connected parts of `mask` that reach the bottom (or top) `band` share
+    of the image's rows."""
+    from scipy.ndimage import label as connected
+
+    parts, count = connected(mask)
+    if count == 0:
+        return mask.copy()
+    rows = max(1, int(round(band * mask.shape[0])))
+    edge = parts[-rows:] if bottom else parts[:rows]
+    keep = np.zeros(count + 1, dtype=bool)
+    keep[np.unique(edge)] = True
+    keep[0] = False
+    return keep[parts]
+
+
 def _contacts(mask: np.ndarray, other: np.ndarray, below: bool) -> np.ndarray:
     """[H, W] bool: per column, the lowest (below=True) or highest pixel of `mask` whose next
     pixel down (or up) is in `other`."""
@@ -241,6 +257,8 @@ def layout_depth(
     snap_angle_deg: float,
     connected_confidence: float,
     box_tolerance: float,
+    edge_band: float = 0.05,
+    detached_confidence: float = 0.5,
 ) -> LayoutDepth:
     """Ray-cast depth of a view's layout.
 
@@ -260,6 +278,9 @@ def layout_depth(
             distance to the plane are too scattered (a piece that is not one plane).
         snap_distance: scene units; snap_angle_deg: the normal test of snapping.
         connected_confidence: confidence factor of offsets taken from the connected area.
+        edge_band: floor (ceiling) areas must reach this fraction of the image height from its
+            bottom (top) edge to place walls; detached_confidence: the confidence factor of the
+            floor and ceiling pixels of the areas that do not.
         box_tolerance: pixels whose depth lies beyond the room's box (`_box_depth`) by more
             than this fraction are mislabelled (a ceiling label bleeding down the image border,
             a wall placed behind the room's) and get no depth.
@@ -277,8 +298,13 @@ def layout_depth(
     if heights.floor is None:
         return _finish(depth, normal_w, confidence, labels, planes, heights.ceiling, R, dirs)
     floor_z = ray_plane_z(centre, dirs, up, heights.floor)
-    floor = labels == Orientation.FLOOR
-    ceiling_mask = labels == Orientation.CEILING
+    # The floor runs under the camera to the image's bottom edge and the ceiling over it to the
+    # top edge; horizontal areas cut off from that edge are mostly table tops, seats and beds,
+    # whose pixels would place walls behind them far off: they give no contact and weak depth.
+    floor_all = labels == Orientation.FLOOR
+    ceiling_all = labels == Orientation.CEILING
+    floor = attached_to_edge(floor_all, bottom=True, band=edge_band)
+    ceiling_mask = attached_to_edge(ceiling_all, bottom=False, band=edge_band)
     centre_up = float(centre @ up)
 
     pieces = _wall_pieces(labels, regions)
@@ -343,14 +369,16 @@ def layout_depth(
                 offsets[i] = _Offset(snapped, found.spread, found.contacts, OffsetSource.SNAPPED)
                 break
 
-    for mask, z, height in ((floor, floor_z, heights.floor), (ceiling_mask, ceiling_z, ceiling_height)):
+    horizontal = ((floor_all, floor, floor_z, heights.floor), (ceiling_all, ceiling_mask, ceiling_z, ceiling_height))
+    for mask, attached, z, height in horizontal:
         if height is None:
             continue
         take = mask & np.isfinite(z)
         depth[take] = z[take]
         normal_w[take] = up
-        confidence[take] = heights.confidence * support[take]
-        label = Orientation.FLOOR if mask is floor else Orientation.CEILING
+        factor = np.where(attached, 1.0, detached_confidence)
+        confidence[take] = (heights.confidence * support * factor)[take]
+        label = Orientation.FLOOR if mask is floor_all else Orientation.CEILING
         planes.append(LayoutPlane(-1, label, up, float(height), OffsetSource.SCENE, 0, 0.0, heights.confidence))
     for i, found in offsets.items():
         offset, spread, count, source = found.offset, found.spread, found.contacts, found.source

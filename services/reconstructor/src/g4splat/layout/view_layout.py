@@ -127,5 +127,7 @@ def view_layout(
         snap_angle_deg=config.snap_angle_deg,
         connected_confidence=config.connected_confidence,
         box_tolerance=config.box_tolerance,
+        edge_band=config.edge_band,
+        detached_confidence=config.detached_confidence,
     )
     return ViewLayout(found.segments, found.classes, found.vanishing_points, found.orientation, depth)

@@ -92,9 +92,10 @@ def room_heights(
 
     The floor is the lowest fitted horizontal global plane below every camera with at least
     `min_floor_area_m2`, the ceiling the highest above every camera; without such a plane,
-    the lowest level (`lowest_level`) of the measured pixels the layout labels floor (the
-    highest of those it labels ceiling), when there are enough of them below (above) every
-    camera; without those, the floor is the
+    the lowest level (`lowest_level`) of the measured pixels the layout labels floor whose
+    height lies `camera_height_range_m` below the cameras' median height (a handheld capture;
+    table tops and seats mostly lie above that band), and the highest of those it labels
+    ceiling above every camera; without those, the floor is the
     cameras' median height less `assumed_camera_height_m` (lower confidence).
 
     Args:
@@ -122,8 +123,10 @@ def room_heights(
     if floors:
         return RoomHeights(min(floors), ceiling, 1.0), "global planes"
     if measured_floor is not None:
-        below = measured_floor[measured_floor < heights_up.min()]
-        lowest = lowest_level(below, HEIGHT_BIN_M * unit_scale)
+        low, high = config.camera_height_range_m
+        centre = float(np.median(heights_up))
+        plausible = (measured_floor >= centre - high * unit_scale) & (measured_floor <= centre - low * unit_scale)
+        lowest = lowest_level(measured_floor[plausible], HEIGHT_BIN_M * unit_scale)
         if lowest is not None:
             return RoomHeights(lowest, ceiling, config.measured_floor_confidence), "measured floor pixels"
     assumed = float(np.median(heights_up)) - config.assumed_camera_height_m * unit_scale
@@ -140,7 +143,7 @@ HEIGHT_BIN_M = 0.03
 
 def lowest_level(heights: np.ndarray, bin_width: float) -> float | None:
     """The lowest well-supported level of `heights` [N]: the median of the samples within one bin
-    of the lowest histogram bin holding at least a quarter of the fullest bin's samples (and
+    of the lowest histogram bin holding at least a tenth of the fullest bin's samples (and
     MIN_HEIGHT_SAMPLES / 4). The floor is the lowest horizontal surface, and table tops, seats
     and beds, which a single view labels floor too, lie above it; None with too few samples.
     """
@@ -148,7 +151,7 @@ def lowest_level(heights: np.ndarray, bin_width: float) -> float | None:
         return None
     edges = np.arange(heights.min(), heights.max() + 2 * bin_width, bin_width)
     counts, edges = np.histogram(heights, bins=edges)
-    enough = np.flatnonzero(counts >= max(0.25 * counts.max(), MIN_HEIGHT_SAMPLES / 4))
+    enough = np.flatnonzero(counts >= max(0.1 * counts.max(), MIN_HEIGHT_SAMPLES / 4))
     centre = 0.5 * (edges[enough[0]] + edges[enough[0] + 1])
     near = heights[np.abs(heights - centre) <= bin_width]
     return float(np.median(near))
