@@ -42,6 +42,20 @@ def _regions(view: BoxView) -> np.ndarray:
     return np.argmax(masks, axis=0)
 
 
+def _layout(view: BoxView, frame, heights: RoomHeights, snap_planes=()):
+    return view_layout(
+        image=view.image,
+        K=view.K,
+        world_to_camera=view.world_to_camera,
+        axes=frame.axes,
+        regions=_regions(view),
+        heights=heights,
+        config=LayoutConfig(),
+        unit_scale=1.0,
+        snap_planes=snap_planes,
+    )
+
+
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(abs(a @ b) / np.linalg.norm(a) / np.linalg.norm(b), -1, 1))))
 
@@ -51,17 +65,7 @@ def box() -> tuple[BoxView, object, object]:
     config = LayoutConfig()
     view = render_box(width=480, height=360, target=(4.0, 3.5, 1.6), yaw_deg=YAW)
     frame = _frame([view], np.array([0.0, 0.0, 1.0]), config)
-    layout = view_layout(
-        image=view.image,
-        K=view.K,
-        world_to_camera=view.world_to_camera,
-        axes=frame.axes,
-        regions=_regions(view),
-        heights=RoomHeights(floor=0.0, ceiling=None, confidence=1.0),
-        config=config,
-        unit_scale=1.0,
-    )
-    return view, frame, layout
+    return view, frame, _layout(view, frame, RoomHeights(floor=0.0, ceiling=None, confidence=1.0))
 
 
 def test_vanishing_points_of_a_rendered_manhattan_room_are_within_one_degree():
@@ -147,17 +151,7 @@ def test_walls_snap_to_a_matching_global_plane_and_ignore_far_ones():
     axes = room_axes(YAW)
     # The wall x = 5 (room) as a global plane 4 cm off, and a plane 1 m off that must not snap.
     snap = (SnapPlane(axes[0], 5.04), SnapPlane(-axes[1], -5.0))
-    layout = view_layout(
-        image=view.image,
-        K=view.K,
-        world_to_camera=view.world_to_camera,
-        axes=frame.axes,
-        regions=_regions(view),
-        heights=RoomHeights(floor=0.0, ceiling=2.8, confidence=1.0),
-        config=config,
-        unit_scale=1.0,
-        snap_planes=snap,
-    )
+    layout = _layout(view, frame, RoomHeights(floor=0.0, ceiling=2.8, confidence=1.0), snap)
     walls = [p for p in layout.depth.planes if p.label is Orientation.WALL_X]
     assert walls and all(p.offset == pytest.approx(5.04) for p in walls if abs(p.offset - 5.0) < 0.2)
     assert any(p.source.value == "snapped" for p in walls)
@@ -170,15 +164,6 @@ def test_no_floor_height_gives_no_layout_depth():
     config = LayoutConfig()
     view = render_box(width=200, height=150, yaw_deg=YAW)
     frame = _frame([view], np.array([0.0, 0.0, 1.0]), config)
-    layout = view_layout(
-        image=view.image,
-        K=view.K,
-        world_to_camera=view.world_to_camera,
-        axes=frame.axes,
-        regions=_regions(view),
-        heights=RoomHeights(floor=None, ceiling=None, confidence=1.0),
-        config=config,
-        unit_scale=1.0,
-    )
+    layout = _layout(view, frame, RoomHeights(floor=None, ceiling=None, confidence=1.0))
     assert not np.isfinite(layout.depth.depth).any()
     assert (layout.orientation.labels == Orientation.FLOOR).any()
