@@ -126,3 +126,12 @@ def test_load_refuses_a_broken_folder_listing_the_problem(weights, tmp_path):
         load_backend(InpainterBackend.VIEWCRAFTER, tmp_path, RuntimeOptions())
     with pytest.raises(BackendUnavailable, match="no weights folder"):
         load_backend(InpainterBackend.VIEWCRAFTER, None, RuntimeOptions())
+
+
+def test_cpu_offload_runs_the_same_sampler(weights):
+    plain = Backend.from_random("tiny", RuntimeOptions(), seed=3)
+    offloaded = Backend.from_random("tiny", RuntimeOptions(cpu_offload=True), seed=3)
+    assert offloaded.model.offload and offloaded.model.execution_device == torch.device("cpu")
+    request, images = _request(targets=2, steps=2)
+    a, b = plain.inpaint(request, images), offloaded.inpaint(request, images)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))

@@ -80,7 +80,10 @@ class Backend:
         return backend
 
     def _install(self, model: ViewCrafterModel, tokenizer: PromptTokenizer, runtime: RuntimeOptions) -> None:
-        self.model = model.eval().to_runtime(runtime.device, runtime.torch_dtype())
+        if runtime.vae_tiling or runtime.memory_budget_gb is not None:
+            # Each clip is one forward of fixed size and the VAE already runs frame by frame.
+            log.info("viewcrafter: vae_tiling and memory_budget_gb do not apply (one fixed-size clip per forward)")
+        self.model = model.eval().to_runtime(runtime.device, runtime.torch_dtype(), offload=runtime.cpu_offload)
         self.tokenizer = tokenizer
         self.runtime = runtime
         self._text_cache = {}
@@ -88,9 +91,10 @@ class Backend:
     def _text_context(self, prompt: str) -> torch.Tensor:
         """[1, 77, context_dim] for `prompt`, computed once per prompt."""
         if prompt not in self._text_cache:
-            tokens = self.tokenizer([prompt]).to(self.model.betas.device)
-            with torch.no_grad():
-                self._text_cache[prompt] = self.model.cond_stage_model(tokens)
+            model = self.model
+            tokens = self.tokenizer([prompt]).to(model.execution_device)
+            with torch.no_grad(), model.running(model.cond_stage_model):
+                self._text_cache[prompt] = model.cond_stage_model(tokens)
         return self._text_cache[prompt]
 
     def inpaint(self, request: InpaintRequest, images: InpaintImages) -> list[np.ndarray]:

@@ -9,7 +9,8 @@ Top-level names are the reference's `VIPLatentDiffusion` attributes: `model.diff
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import torch
 from torch import nn
@@ -43,17 +44,35 @@ class ViewCrafterModel(nn.Module):
         self.image_proj_model = Resampler(config.resampler)
         for name, value in schedule_buffers(config.schedule).items():
             self.register_buffer(name, value)
+        self.execution_device = torch.device("cpu")
+        self.offload = False
 
     @property
     def unet(self) -> VideoUNet:
         return self.model.diffusion_model
 
-    def to_runtime(self, device: torch.device | str, dtype: torch.dtype) -> ViewCrafterModel:
-        """Move to `device`; the networks take `dtype`, the schedule buffers stay float32."""
-        self.to(device)
+    def to_runtime(self, device: torch.device | str, dtype: torch.dtype, offload: bool = False) -> ViewCrafterModel:
+        """Run on `device`: the networks take `dtype`, the schedule buffers stay float32. With
+        `offload` the networks wait on the CPU and each visits `device` only while it runs."""
+        self.execution_device = torch.device(device)
+        self.offload = offload
+        self.to("cpu" if offload else device)
         for name in NETWORKS:
             getattr(self, name).to(dtype)
         return self
+
+    @contextmanager
+    def running(self, *modules: nn.Module) -> Iterator[None]:
+        """`modules` on the execution device for the block (back on the CPU after, with offload)."""
+        if self.offload:
+            for module in modules:
+                module.to(self.execution_device)
+        try:
+            yield
+        finally:
+            if self.offload:
+                for module in modules:
+                    module.to("cpu")
 
     def image_context(self, frames: torch.Tensor) -> torch.Tensor:
         """[B, 3, H, W] in [-1, 1] -> [B, Q, context_dim] resampled CLIP image tokens."""
@@ -86,36 +105,41 @@ class ViewCrafterModel(nn.Module):
         """
         config = self.config
         b, _, t, h, w = video.shape
-        device = self.betas.device
+        device = self.execution_device
         dtype = self.unet.time_embed[0].weight.dtype
         f = config.latent_factor
         latent_shape = (b * t, config.autoencoder.embed_dim, h // f, w // f)
         frames = video.transpose(1, 2).reshape(b * t, 3, h, w).to(device, dtype)
-        cond_latents = self.first_stage_model.encode(frames, generator)
+        with self.running(self.first_stage_model):
+            cond_latents = self.first_stage_model.encode(frames, generator)
         cond_latents = cond_latents.reshape(b, t, *latent_shape[1:]).transpose(1, 2)
 
         first = video[:, :, 0].to(device, dtype)
-        context = torch.cat([text.to(dtype), self.image_context(first)], dim=1)
-        uncond = torch.cat([uncond_text.to(dtype), self.image_context(torch.zeros_like(first))], dim=1)
+        with self.running(self.embedder, self.image_proj_model):
+            image, black = self.image_context(first), self.image_context(torch.zeros_like(first))
+        context = torch.cat([text.to(device, dtype), image], dim=1)
+        uncond = torch.cat([uncond_text.to(device, dtype), black], dim=1)
         fs = torch.full((b,), config.sampling.frame_stride, dtype=torch.long, device=device)
 
         plan = ddim_plan(dict(self.named_buffers(recurse=False)), steps, config.sampling.eta)
         shape = cond_latents.shape
         x = torch.randn(shape, generator=generator).to(device, torch.float32)
-        for done, index in enumerate(reversed(range(plan.steps))):
-            timestep = torch.full((b,), int(plan.timesteps[index]), dtype=torch.long, device=device)
-            inputs = torch.cat([x.to(dtype), cond_latents], dim=1)
-            v = self.unet(inputs, timestep, context, fs).float()
-            if guidance_scale != 1.0:
-                v_uncond = self.unet(inputs, timestep, uncond, fs).float()
-                v = guided_v(v, v_uncond, guidance_scale, config.sampling.guidance_rescale)
-            noise = torch.randn(shape, generator=generator) if plan.sigmas[index] > 0 else None
-            x = ddim_step(x, v, plan, index, noise)
-            if progress is not None:
-                progress(done + 1, plan.steps)
+        with self.running(self.unet):
+            for done, index in enumerate(reversed(range(plan.steps))):
+                timestep = torch.full((b,), int(plan.timesteps[index]), dtype=torch.long, device=device)
+                inputs = torch.cat([x.to(dtype), cond_latents], dim=1)
+                v = self.unet(inputs, timestep, context, fs).float()
+                if guidance_scale != 1.0:
+                    v_uncond = self.unet(inputs, timestep, uncond, fs).float()
+                    v = guided_v(v, v_uncond, guidance_scale, config.sampling.guidance_rescale)
+                noise = torch.randn(shape, generator=generator) if plan.sigmas[index] > 0 else None
+                x = ddim_step(x, v, plan, index, noise)
+                if progress is not None:
+                    progress(done + 1, plan.steps)
 
         latents = x.to(dtype).transpose(1, 2).reshape(latent_shape)
-        decoded = self.first_stage_model.decode(latents).float().clamp(-1.0, 1.0)
+        with self.running(self.first_stage_model):
+            decoded = self.first_stage_model.decode(latents).float().clamp(-1.0, 1.0)
         return decoded.reshape(b, t, 3, h, w).transpose(1, 2)
 
 
