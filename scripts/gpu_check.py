@@ -15,6 +15,11 @@ Checks (on a furnished-room scene, `g4splat.render.room_scene`):
   their tolerances are looser and the median and distortion are reported, not judged.
 - cpu vs torch: the same images and gradients, with the parity tolerances of the tests.
 - timing: forward+backward of a paper-sized scene (200k surfels at 1000x700) with gsplat.
+- inpainters: every diffusion backend (See3D, SEVA, ViewCrafter, diffusers) built at full size
+  with random weights (fp16 on CUDA) and timed on one request at the paper's sizes (See3D 5
+  references + 10 targets at 512x512, 50 steps; SEVA 21 frames at 576x576; ViewCrafter 25 at
+  320x512): load seconds, seconds per request, peak GPU memory. `--inpainters tiny` runs the
+  same path with tiny models and a small request (on the CPU too); `--inpainters skip` leaves it.
 Exit status 0 when every check that ran passed.
 """
 
@@ -191,10 +196,37 @@ def time_gsplat(count: int, width: int, height: int, repeats: int) -> dict[str, 
     }
 
 
+def check_inpainters(mode: str, steps: int | None, seed: int) -> dict[str, Any]:
+    """Timings of the diffusion inpainters (`g4splat_inpainter.gpu_timing`), or why none ran."""
+    if mode == "skip":
+        return {"skipped": "--inpainters skip"}
+    if mode == "auto" and not torch.cuda.is_available():
+        return {"skipped": "no CUDA device (run with --inpainters tiny to check the path on this machine)"}
+    try:
+        from g4splat_inpainter.gpu_timing import time_all
+        from g4splat_inpainter.runtime import RuntimeOptions
+    except ImportError as exc:
+        return {"skipped": f"the inpainter package is not importable: {exc}"}
+    size = "tiny" if mode == "tiny" else "full"
+    device = "cuda" if torch.cuda.is_available() else "cpu"
+    log(f"timing the diffusion inpainters ({size}) on {device}")
+    rows = time_all(size, RuntimeOptions(device=device, seed=seed), steps=steps)
+    for row in rows:
+        log(f"  {row['backend']}: " + ", ".join(f"{k}={row[k]}" for k in row if k not in ("backend", "request")))
+    return {"size": size, "device": device, "rows": rows}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="small scene and timing sizes")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--inpainters",
+        choices=["auto", "full", "tiny", "skip"],
+        default="auto",
+        help="time the diffusion inpainters: full size (auto with CUDA), tiny models (any device), or not",
+    )
+    parser.add_argument("--inpainter-steps", type=int, help="denoising steps of the timed requests (default: each backend's)")
     args = parser.parse_args(argv)
 
     count, width, height = (600, 48, 36) if args.quick else (6000, 200, 150)
@@ -233,8 +265,10 @@ def main(argv: list[str] | None = None) -> int:
         except Exception as exc:  # likewise
             report["gsplat_timing"] = {"error": f"{type(exc).__name__}: {exc}", "passed": False}
 
+    report["inpainters"] = check_inpainters(args.inpainters, args.inpainter_steps, args.seed)
     parts = [report[k] for k in ("cpu_vs_torch", "gsplat_vs_reference", "gsplat_timing")]
-    report["passed"] = all(part.get("passed", True) for part in parts)
+    inpainters_ok = all("error" not in row and row.get("outputs_ok", True) for row in report["inpainters"].get("rows", []))
+    report["passed"] = all(part.get("passed", True) for part in parts) and inpainters_ok
     json.dump(report, sys.stdout, indent=2, default=str)
     sys.stdout.write("\n")
     return 0 if report["passed"] else 1

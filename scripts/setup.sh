@@ -26,7 +26,7 @@ $PIP install -q "torch==2.13.0"
 $PIP install -q --no-build-isolation \
   -e shared \
   -e "services/reconstructor[geometry,service,models,test]" \
-  -e services/inpainter
+  -e "services/inpainter[models]"
 .venv/bin/python -m pip install -q "pytest-xdist>=3.5"
 if .venv/bin/python -c "import g4splat.render.cpu_backend" 2>/dev/null; then
   echo "setup: building the native CPU rasterizer"

@@ -21,7 +21,7 @@ def _start_worker(tmp_path, backend, weights_dir):
     return subprocess.run(argv, env=env, capture_output=True, text=True, timeout=120)
 
 
-@pytest.mark.parametrize("backend", ["see3d"])
+@pytest.mark.parametrize("backend", ["see3d", "diffusers"])
 def test_a_worker_without_the_weights_of_its_backend_fails_at_start(tmp_path, backend):
     done = _start_worker(tmp_path, backend, tmp_path / "weights")
     assert done.returncode != 0

@@ -49,3 +49,21 @@ def test_gpu_check_runs_without_cuda_and_says_why_it_skipped(cpu_ext, repo_root)
     if not doc["environment"]["cuda_available"]:
         assert doc["gsplat_vs_reference"] == {"skipped": "no CUDA device"}
         assert doc["gsplat_timing"] == {"skipped": "no CUDA device"}
+    if not doc["environment"]["cuda_available"]:
+        assert "no CUDA device" in doc["inpainters"]["skipped"]
+
+
+def test_gpu_check_times_tiny_inpainters_on_the_cpu(cpu_ext, repo_root):
+    proc = subprocess.run(
+        [sys.executable, str(repo_root / "scripts" / "gpu_check.py"), "--quick", "--inpainters", "tiny",
+         "--inpainter-steps", "1"],
+        capture_output=True, text=True, cwd=repo_root, timeout=600,
+    )  # fmt: skip
+    doc = json.loads(proc.stdout)
+    rows = {row["backend"]: row for row in doc["inpainters"]["rows"]}
+    assert set(rows) == {"see3d", "seva", "viewcrafter", "diffusers"}
+    for name in ("see3d", "diffusers"):
+        assert rows[name]["outputs_ok"] and rows[name]["seconds_per_request"] > 0, rows[name]
+    for row in rows.values():
+        assert "error" not in row, row
+        assert "skipped" in row or row["outputs_ok"], row

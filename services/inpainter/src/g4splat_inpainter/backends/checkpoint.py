@@ -49,7 +49,13 @@ def find_weights_file(folder: Path, stems: Iterable[str]) -> Path | None:
     return None
 
 
-def compare_shapes(file: Path, found: Shapes, expected: Shapes, ignore_prefixes: tuple[str, ...] = ()) -> list[str]:
+def compare_shapes(
+    file: Path,
+    found: Shapes,
+    expected: Shapes,
+    ignore_prefixes: tuple[str, ...] = (),
+    ignore_suffixes: tuple[str, ...] = ("embeddings.position_ids",),
+) -> list[str]:
     """Every difference between the tensors of `file` and those the model expects.
 
     Args:
@@ -58,6 +64,8 @@ def compare_shapes(file: Path, found: Shapes, expected: Shapes, ignore_prefixes:
         expected: the model's state dict shapes.
         ignore_prefixes: names in the file the model does not use by design (e.g. the text
             tower of a full CLIP checkpoint read as an image encoder).
+        ignore_suffixes: likewise, by their end (transformers drops older checkpoints'
+            `position_ids` buffers on load).
     Returns:
         "FILE: missing tensor NAME (expected SHAPE)", "FILE: unexpected tensor NAME SHAPE" and
         "FILE: tensor NAME has shape A, expected B", at most `MAX_LISTED` of each kind, then a count.
@@ -66,7 +74,7 @@ def compare_shapes(file: Path, found: Shapes, expected: Shapes, ignore_prefixes:
     unexpected = [
         f"{file}: unexpected tensor {k} {list(found[k])}"
         for k in sorted(found)
-        if k not in expected and not k.startswith(ignore_prefixes)
+        if k not in expected and not k.startswith(ignore_prefixes) and not k.endswith(ignore_suffixes)
     ]
     wrong = [
         f"{file}: tensor {k} has shape {list(found[k])}, expected {list(expected[k])}"
@@ -97,6 +105,20 @@ def read_json(path: Path, problems: list[str]) -> dict | None:
     return value
 
 
+def find_weight_files(folder: Path, stems: Iterable[str]) -> list[Path] | None:
+    """The file, or the shards named by ``<stem>.<ext>.index.json``, of the first stem present."""
+    for stem in stems:
+        for suffix in (".safetensors", ".bin"):
+            single = Path(folder) / f"{stem}{suffix}"
+            if single.is_file():
+                return [single]
+            index = Path(folder) / f"{stem}{suffix}.index.json"
+            if index.is_file():
+                weight_map = json.loads(index.read_text()).get("weight_map", {})
+                return [Path(folder) / name for name in sorted(set(weight_map.values()))]
+    return None
+
+
 def check_module_file(
     folder: Path,
     stems: Iterable[str],
@@ -104,20 +126,26 @@ def check_module_file(
     problems: list[str],
     ignore_prefixes: tuple[str, ...] = (),
 ) -> None:
-    """Append to `problems` what keeps `folder`'s weights file from loading strictly into a
-    model with state dict shapes `expected`."""
+    """Append to `problems` what keeps `folder`'s weights (one file or its shards) from loading
+    strictly into a model with state dict shapes `expected`."""
     stems = list(stems)
-    file = find_weights_file(folder, stems)
-    if file is None:
+    files = find_weight_files(folder, stems)
+    if files is None:
         names = " or ".join(f"{s}.safetensors/.bin" for s in stems)
         problems.append(f"{folder}: missing weights file ({names})")
         return
-    try:
-        found = tensor_shapes(file)
-    except Exception as exc:  # a truncated or foreign file: say which and why
-        problems.append(f"{file}: unreadable ({type(exc).__name__}: {exc})")
-        return
-    problems.extend(compare_shapes(file, found, expected, ignore_prefixes))
+    found: Shapes = {}
+    for file in files:
+        if not file.is_file():
+            problems.append(f"{file}: missing shard")
+            continue
+        try:
+            found.update(tensor_shapes(file))
+        except Exception as exc:  # a truncated or foreign file: say which and why
+            problems.append(f"{file}: unreadable ({type(exc).__name__}: {exc})")
+            return
+    label = files[0] if len(files) == 1 else Path(folder) / f"{files[0].name} (+{len(files) - 1} shards)"
+    problems.extend(compare_shapes(label, found, expected, ignore_prefixes))
 
 
 def load_state_dict_file(path: Path) -> dict[str, torch.Tensor]:

@@ -274,6 +274,9 @@ class InpaintClient:
 
 
 _current: ContextVar[InpaintClient | None] = ContextVar("g4splat_inpaint_client", default=None)
+# The client `current_inpaint_client` made when none was installed; kept apart from `_current`
+# so that installing one (`local_inpaint_client`, a worker's) always wins over it.
+_fallback: ContextVar[InpaintClient | None] = ContextVar("g4splat_inpaint_fallback", default=None)
 
 
 def current_inpaint_client() -> InpaintClient:
@@ -283,9 +286,11 @@ def current_inpaint_client() -> InpaintClient:
     """
     client = _current.get()
     if client is None:
-        weights = os.environ.get("G4SPLAT_WEIGHTS_DIR")
-        client = InpaintClient(InProcessTransport(Path(weights) if weights else None))
-        _current.set(client)
+        client = _fallback.get()
+        if client is None:
+            weights = os.environ.get("G4SPLAT_WEIGHTS_DIR")
+            client = InpaintClient(InProcessTransport(Path(weights) if weights else None))
+            _fallback.set(client)
     return client
 
 

@@ -12,6 +12,7 @@ from torch import nn
 
 from g4splat_inpainter.backends.checkpoint import find_weights_file, load_state_dict_file
 from g4splat_inpainter.backends.quiet import quiet_loading
+from g4splat_inpainter.backends.tiny_tokenizer import write_tokenizer
 from g4splat_inpainter.backends.see3d import weights as layout
 from g4splat_inpainter.backends.see3d.config import See3DUNet
 from g4splat_inpainter.backends.see3d.sampler import ClipPreprocess, See3DModels
@@ -66,7 +67,7 @@ def random_models(size: str, runtime: RuntimeOptions, seed: int = 0) -> See3DMod
     with quiet_loading():
         parts = random_parts(size, seed, whole_clip=False)
     with tempfile.TemporaryDirectory() as tmp:
-        layout.write_tokenizer(Path(tmp))
+        write_tokenizer(Path(tmp))
         tokenizer = CLIPTokenizer.from_pretrained(tmp)
     models = See3DModels(
         unet=parts.unet, vae=parts.vae, text_encoder=parts.text_encoder, tokenizer=tokenizer,

@@ -26,13 +26,12 @@ import torch
 
 from g4splat_inpainter.backends.checkpoint import Shapes, check_module_file, module_shapes, read_json
 from g4splat_inpainter.backends.see3d.config import See3DUNet
+from g4splat_inpainter.backends.tiny_tokenizer import write_tokenizer
 
 UNET_DIR = "unet/{variant}/ema-checkpoint"
 IMAGE_ENCODER_DIR = "CLIP-ViT-H-14-laion2B-s32B-b79K"
 DIFFUSERS_STEMS = ("diffusion_pytorch_model",)
 TRANSFORMERS_STEMS = ("model", "pytorch_model")
-# transformers drops these buffers on load; older checkpoints still carry them.
-HARMLESS_BUFFERS = ("text_model.embeddings.position_ids", "vision_model.embeddings.position_ids")
 # The image encoder folder holds a whole CLIP; only its vision tower and projection are read.
 CLIP_TEXT_SIDE = ("text_model.", "text_projection.", "logit_scale")
 
@@ -154,7 +153,7 @@ def _check_text_encoder(folder: Path, problems: list[str]) -> None:
     except Exception as exc:
         problems.append(f"{folder / 'config.json'}: not a CLIP text config ({type(exc).__name__}: {exc})")
         return
-    check_module_file(folder, TRANSFORMERS_STEMS, expected, problems, ignore_prefixes=HARMLESS_BUFFERS)
+    check_module_file(folder, TRANSFORMERS_STEMS, expected, problems)
 
 
 def _check_image_encoder(folder: Path, problems: list[str]) -> None:
@@ -173,7 +172,7 @@ def _check_image_encoder(folder: Path, problems: list[str]) -> None:
     except Exception as exc:
         problems.append(f"{folder / 'config.json'}: not a CLIP config ({type(exc).__name__}: {exc})")
         return
-    check_module_file(folder, TRANSFORMERS_STEMS, expected, problems, ignore_prefixes=CLIP_TEXT_SIDE + HARMLESS_BUFFERS)
+    check_module_file(folder, TRANSFORMERS_STEMS, expected, problems, ignore_prefixes=CLIP_TEXT_SIDE)
 
 
 def _check_tokenizer(folder: Path, problems: list[str]) -> None:
@@ -195,36 +194,6 @@ def _check_scheduler(folder: Path, problems: list[str]) -> None:
             f"{folder / 'scheduler_config.json'}: prediction_type 'epsilon' cannot sample with zero-terminal-SNR "
             "betas (See3D predicts v)"
         )
-
-
-def byte_level_vocab() -> list[str]:
-    """CLIP's byte-to-unicode alphabet, each symbol alone and word-final, then the two specials:
-    a complete (if merge-free) CLIP BPE vocabulary of 514 tokens for tiny models."""
-    printable = [*range(ord("!"), ord("~") + 1), *range(ord("¡"), ord("¬") + 1), *range(ord("®"), ord("ÿ") + 1)]
-    codes = printable[:]
-    extra = 0
-    for byte in range(256):
-        if byte not in printable:
-            printable.append(byte)
-            codes.append(256 + extra)
-            extra += 1
-    symbols = [chr(c) for c in codes]
-    return symbols + [s + "</w>" for s in symbols] + ["<|startoftext|>", "<|endoftext|>"]
-
-
-def write_tokenizer(folder: Path) -> None:
-    """A CLIP tokenizer folder (vocab.json, merges.txt, configs) with the byte-level vocabulary."""
-    folder.mkdir(parents=True, exist_ok=True)
-    vocab = byte_level_vocab()
-    (folder / "vocab.json").write_text(json.dumps({token: i for i, token in enumerate(vocab)}))
-    (folder / "merges.txt").write_text("#version: 0.2\n")
-    config = {
-        "tokenizer_class": "CLIPTokenizer", "model_max_length": 77, "bos_token": "<|startoftext|>",
-        "eos_token": "<|endoftext|>", "unk_token": "<|endoftext|>", "pad_token": "<|endoftext|>",
-    }  # fmt: skip
-    (folder / "tokenizer_config.json").write_text(json.dumps(config, indent=2))
-    special = {k: config[k] for k in ("bos_token", "eos_token", "unk_token", "pad_token")}
-    (folder / "special_tokens_map.json").write_text(json.dumps(special, indent=2))
 
 
 def write_tiny_weights(folder: Path, seed: int = 0) -> None:
