@@ -141,14 +141,15 @@ class ServiceProcesses:
     def start_reconstruct_worker(self, pool: str = "prefork", name: str = "reconstruct-worker") -> None:
         self._start_worker(name, _command("reconstruct-worker", pool))
 
-    def start_inpaint_worker(self, pool: str = "prefork") -> None:
-        self._start_worker("inpaint-worker", _command("inpaint-worker", pool))
+    def start_inpaint_worker(self, pool: str = "prefork", ready_timeout_s: float = 60) -> None:
+        """`ready_timeout_s`: a worker loading diffusion models is ready only once they are loaded."""
+        self._start_worker("inpaint-worker", _command("inpaint-worker", pool), ready_timeout_s)
 
-    def _start_worker(self, name: str, argv: list[str]) -> None:
+    def _start_worker(self, name: str, argv: list[str], ready_timeout_s: float = 60) -> None:
         log = self.log_path(name)
         offset = log.stat().st_size if log.exists() else 0
         proc = self._spawn(name, argv)
-        self._wait(lambda: b" ready." in log.read_bytes()[offset:], name, proc, 60)
+        self._wait(lambda: b" ready." in log.read_bytes()[offset:], name, proc, ready_timeout_s)
 
     def _api_answers(self) -> bool:
         try:

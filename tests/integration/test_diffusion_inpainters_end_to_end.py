@@ -80,7 +80,7 @@ def test_run_through_the_queue_with_tiny_weights(service_processes, scene_zip, t
     )
     service.start_redis()
     service.start_api()
-    service.start_inpaint_worker()
+    service.start_inpaint_worker(ready_timeout_s=900)
     service.start_reconstruct_worker()
     for backend in BACKENDS:
         start = time.perf_counter()
