@@ -37,7 +37,7 @@ def test_room_and_single_photo_inpaint_through_the_seva_queue(service_processes,
     service.extra_env.update(G4SPLAT_INPAINT_BACKENDS="seva", G4SPLAT_WEIGHTS_DIR=str(weights))
     service.start_redis()
     service.start_api()
-    service.start_inpaint_worker()
+    service.start_inpaint_worker(ready_timeout_s=600)
     service.start_reconstruct_worker()
 
     room = submit(service.api_url, scene_zip, method="g4splat", inpainter="seva")
