@@ -70,7 +70,7 @@ def test_run_through_the_queue(service_processes, scene_zip, tiny_weights):
     service.extra_env.update(G4SPLAT_INPAINT_BACKENDS="viewcrafter", G4SPLAT_WEIGHTS_DIR=str(tiny_weights))
     service.start_redis()
     service.start_api()
-    service.start_inpaint_worker(timeout_s=600)
+    service.start_inpaint_worker(ready_timeout_s=600)
     service.start_reconstruct_worker()
 
     start = time.perf_counter()

@@ -20,7 +20,7 @@ from g4splat_inpainter.backends.base import BackendUnavailable, checked_weights_
 from g4splat_inpainter.backends.viewcrafter.config import ViewCrafterConfig, preset, read_config
 from g4splat_inpainter.backends.viewcrafter.model import ViewCrafterModel, init_random
 from g4splat_inpainter.backends.viewcrafter.schedule import schedule_buffers
-from g4splat_inpainter.backends.see3d.weights import write_tokenizer
+from g4splat_inpainter.backends.tiny_tokenizer import write_tokenizer
 from g4splat_inpainter.backends.viewcrafter.tokenizer import TOKENIZER_DIR, PromptTokenizer
 from g4splat_inpainter.backends.viewcrafter.video import clip_frames, plan_clips, to_target
 from g4splat_inpainter.backends.viewcrafter.weights import check_weights, checkpoint_file, read_state_dict

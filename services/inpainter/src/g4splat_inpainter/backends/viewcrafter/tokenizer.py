@@ -4,7 +4,7 @@ zero padding to 77 (truncated with the end token kept).
 The BPE tables are the CLIP ones (`vocab.json`, `merges.txt` in the weights folder's
 ``tokenizer/``, as in OpenCLIP's and Stable Diffusion 2's Hugging Face repositories), read by
 transformers' `CLIPTokenizer`. The tiny models use the merge-free byte-level one of
-`see3d.weights.write_tokenizer`, whose ids are valid for any vocabulary size.
+`backends.tiny_tokenizer.write_tokenizer`, whose ids are valid for any vocabulary size.
 """
 
 from __future__ import annotations
