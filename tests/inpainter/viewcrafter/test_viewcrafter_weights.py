@@ -117,3 +117,16 @@ def test_a_safetensors_conversion_is_preferred_and_loads(tiny, tmp_path):
     assert check_weights(folder) == []
     loaded = read_state_dict(folder / SAFETENSORS)
     assert all(torch.equal(loaded[k], state[k]) for k in state)
+
+
+def test_config_json_selects_a_variant_and_overrides_fields(tmp_path):
+    assert read_config(tmp_path).variant == "viewcrafter_25"
+    (tmp_path / "config.json").write_text('{"variant": "viewcrafter_25_512", "sampling": {"steps": 25}}')
+    config = read_config(tmp_path)
+    assert (config.frames, config.height, config.width) == (25, 320, 512)
+    assert config.schedule.base_scale == 0.7 and config.sampling.steps == 25 and config.sampling.guidance_rescale == 0.7
+    (tmp_path / "config.json").write_text('{"variant": "viewcrafter_16", "frames": 16, "width": 1001}')
+    with pytest.raises(ValueError, match="not a multiple of the latent factor 8"):
+        read_config(tmp_path)
+    assert VARIANTS["viewcrafter_16"].frames == 16
+    assert VARIANTS["viewcrafter_25_sparse"].checkpoint_file == "model_sparse.ckpt"
