@@ -21,7 +21,7 @@ from pathlib import Path
 import torch
 
 from g4splat_inpainter.backends.checkpoint import compare_shapes, load_state_dict_file, module_shapes, tensor_shapes
-from g4splat_inpainter.backends.see3d.weights import write_tokenizer
+from g4splat_inpainter.backends.tiny_tokenizer import write_tokenizer
 from g4splat_inpainter.backends.viewcrafter.config import (
     CHECKPOINT,
     CONFIG_FILE,
