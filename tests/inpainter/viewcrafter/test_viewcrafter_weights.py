@@ -130,3 +130,20 @@ def test_config_json_selects_a_variant_and_overrides_fields(tmp_path):
         read_config(tmp_path)
     assert VARIANTS["viewcrafter_16"].frames == 16
     assert VARIANTS["viewcrafter_25_sparse"].checkpoint_file == "model_sparse.ckpt"
+
+
+def test_a_deepspeed_checkpoint_loads_as_the_reference_loader_reads_it(tiny, tmp_path):
+    folder = _copy(tiny, tmp_path / "viewcrafter", lambda sd: None)
+    # Copied out of the memory map: the file is overwritten below.
+    state = {k: v.clone() for k, v in read_state_dict(folder / "model.ckpt").items()}
+    torch.save({"module": {f"_forward_module.{k}": v for k, v in state.items()}}, folder / "model.ckpt")
+    assert check_weights(folder) == []
+    assert read_state_dict(folder / "model.ckpt").keys() == state.keys()
+
+
+def test_a_truncated_checkpoint_is_named_unreadable(tiny, tmp_path):
+    folder = _copy(tiny, tmp_path / "viewcrafter", lambda sd: None)
+    data = (folder / "model.ckpt").read_bytes()
+    (folder / "model.ckpt").write_bytes(data[: len(data) // 2])
+    (problem,) = check_weights(folder)
+    assert problem.startswith(f"{folder / 'model.ckpt'}: unreadable")

@@ -57,7 +57,9 @@ class Backend:
         path = checkpoint_file(folder, config)
         with torch.device("meta"):
             model = ViewCrafterModel(config)
-        model.load_state_dict(read_state_dict(path), strict=True, assign=True)
+        # Memory-mapped only when the weights are copied to a GPU: on the CPU they would keep
+        # reading the file for the worker's lifetime.
+        model.load_state_dict(read_state_dict(path, mmap=runtime.on_cuda), strict=True, assign=True)
         self._install(model, PromptTokenizer(folder / TOKENIZER_DIR), runtime)
         log.info("viewcrafter %s loaded from %s on %s", config.variant, path, runtime.device)
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from g4splat_inpainter.backends.checkpoint import compare_shapes, load_state_dict_file, module_shapes, tensor_shapes
+from g4splat_inpainter.backends.checkpoint import compare_shapes, load_state_dict_file, module_shapes
 from g4splat_inpainter.backends.tiny_tokenizer import write_tokenizer
 from g4splat_inpainter.backends.viewcrafter.config import (
     CHECKPOINT,
@@ -34,6 +34,7 @@ from g4splat_inpainter.backends.viewcrafter.model import ViewCrafterModel, init_
 from g4splat_inpainter.backends.viewcrafter.tokenizer import TOKENIZER_DIR, TOKENIZER_FILES
 
 SAFETENSORS = "model.safetensors"
+DEEPSPEED_PREFIX = "_forward_module."
 
 
 def checkpoint_file(folder: Path, config: ViewCrafterConfig) -> Path | None:
@@ -54,9 +55,10 @@ def _unsafe(path: Path, exc: Exception) -> str | None:
     )
 
 
-def read_state_dict(path: Path) -> dict[str, torch.Tensor]:
+def read_state_dict(path: Path, mmap: bool = True) -> dict[str, torch.Tensor]:
     """The tensors of ``model.safetensors`` or of a (Lightning) checkpoint's `state_dict`, the
-    latter memory-mapped and read with `weights_only`.
+    latter read with `weights_only` (memory-mapped with `mmap`: the tensors then read the file
+    until they are copied, and a file overwritten in place under them is a crash).
 
     Raises:
         ValueError: the checkpoint holds more than tensors and plain containers.
@@ -65,7 +67,7 @@ def read_state_dict(path: Path) -> dict[str, torch.Tensor]:
     if path.suffix == ".safetensors":
         return load_state_dict_file(path)
     try:
-        state = torch.load(path, map_location="cpu", mmap=True, weights_only=True)
+        state = torch.load(path, map_location="cpu", mmap=mmap, weights_only=True)
     except Exception as exc:
         message = _unsafe(path, exc)
         if message is None:
@@ -73,6 +75,9 @@ def read_state_dict(path: Path) -> dict[str, torch.Tensor]:
         raise ValueError(message) from exc
     if isinstance(state, Mapping) and isinstance(state.get("state_dict"), Mapping):
         state = state["state_dict"]
+    elif isinstance(state, Mapping) and isinstance(state.get("module"), Mapping):
+        # A DeepSpeed checkpoint, which the reference's loader also accepts.
+        state = {name.removeprefix(DEEPSPEED_PREFIX): value for name, value in state["module"].items()}
     return {name: value for name, value in state.items() if isinstance(value, torch.Tensor)}
 
 
@@ -99,9 +104,11 @@ def check_weights(folder: Path) -> list[str]:
     if path is None:
         return [f"{folder}: missing weights file ({config.checkpoint_file} or {SAFETENSORS})", *problems]
     try:
-        found = tensor_shapes(path)
+        found = {name: tuple(value.shape) for name, value in read_state_dict(path).items()}
+    except ValueError as exc:
+        return [str(exc), *problems]
     except Exception as exc:  # a truncated or foreign file: say which and why
-        return [_unsafe(path, exc) or f"{path}: unreadable ({type(exc).__name__}: {exc})", *problems]
+        return [f"{path}: unreadable ({type(exc).__name__}: {exc})", *problems]
     return compare_shapes(path, found, expected_shapes(config)) + problems
 
 
