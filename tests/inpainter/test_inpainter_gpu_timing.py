@@ -16,6 +16,15 @@ def test_paper_requests_are_the_issue_sizes():
     assert (viewcrafter.references + viewcrafter.targets, viewcrafter.height, viewcrafter.width) == (25, 320, 512)
 
 
+def test_viewcrafter_is_timed_with_its_320x512_release():
+    from g4splat_inpainter.backends.viewcrafter.config import preset
+    from g4splat_inpainter.gpu_timing import FULL_MODELS
+
+    config = preset(FULL_MODELS[InpainterBackend.VIEWCRAFTER])
+    request = PAPER_REQUESTS[InpainterBackend.VIEWCRAFTER]
+    assert (config.frames, config.height, config.width) == (request.references + request.targets, request.height, request.width)
+
+
 def test_timing_requests_half_seen_with_one_camera_per_view():
     request, images = timing_request(InpainterBackend.SEE3D, RequestShape(2, 3, 32, 16), steps=4)
     assert len(request.references) == 2 and len(request.targets) == 3
@@ -24,7 +33,7 @@ def test_timing_requests_half_seen_with_one_camera_per_view():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("backend", [InpainterBackend.SEE3D, InpainterBackend.DIFFUSERS])
+@pytest.mark.parametrize("backend", [InpainterBackend.SEE3D, InpainterBackend.DIFFUSERS, InpainterBackend.VIEWCRAFTER])
 def test_tiny_backends_are_timed_on_the_cpu(backend):
     row = time_backend(backend, "tiny", RuntimeOptions(), steps=1)
     assert "error" not in row, row

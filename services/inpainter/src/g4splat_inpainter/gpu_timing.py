@@ -48,6 +48,9 @@ PAPER_REQUESTS: dict[InpainterBackend, RequestShape] = {
     InpainterBackend.DIFFUSERS: RequestShape(0, 10, 512, 512),
 }
 TINY_REQUEST = RequestShape(1, 2, 64, 48)
+# The model each backend is timed with at size "full", where it is not the backend's default:
+# ViewCrafter's paper-size request (25 frames of 320x512) is its 320x512 release.
+FULL_MODELS: dict[InpainterBackend, str] = {InpainterBackend.VIEWCRAFTER: "viewcrafter_25_512"}
 
 
 def timing_request(backend: InpainterBackend, shape: RequestShape, steps: int | None, seed: int = 0):
@@ -108,7 +111,9 @@ def time_backend(
             torch.cuda.empty_cache()
             torch.cuda.reset_peak_memory_stats()
         start = time.perf_counter()
-        instance = module.Backend.from_random(size, runtime, seed=runtime.seed)
+        model = FULL_MODELS.get(backend, size) if size == "full" else size
+        report["model"] = model
+        instance = module.Backend.from_random(model, runtime, seed=runtime.seed)
         report["load_s"] = round(time.perf_counter() - start, 3)
         request, images = timing_request(backend, shape, steps, seed=runtime.seed)
         if on_cuda:
