@@ -143,7 +143,7 @@ HEIGHT_BIN_M = 0.03
 
 def lowest_level(heights: np.ndarray, bin_width: float) -> float | None:
     """The lowest well-supported level of `heights` [N]: the median of the samples within one bin
-    of the lowest histogram bin holding at least a tenth of the fullest bin's samples (and
+    of the lowest histogram bin holding at least a quarter of the fullest bin's samples (and
     MIN_HEIGHT_SAMPLES / 4). The floor is the lowest horizontal surface, and table tops, seats
     and beds, which a single view labels floor too, lie above it; None with too few samples.
     """
@@ -151,7 +151,7 @@ def lowest_level(heights: np.ndarray, bin_width: float) -> float | None:
         return None
     edges = np.arange(heights.min(), heights.max() + 2 * bin_width, bin_width)
     counts, edges = np.histogram(heights, bins=edges)
-    enough = np.flatnonzero(counts >= max(0.1 * counts.max(), MIN_HEIGHT_SAMPLES / 4))
+    enough = np.flatnonzero(counts >= max(0.25 * counts.max(), MIN_HEIGHT_SAMPLES / 4))
     centre = 0.5 * (edges[enough[0]] + edges[enough[0] + 1])
     near = heights[np.abs(heights - centre) <= bin_width]
     return float(np.median(near))
