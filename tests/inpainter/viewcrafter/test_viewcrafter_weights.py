@@ -147,3 +147,19 @@ def test_a_truncated_checkpoint_is_named_unreadable(tiny, tmp_path):
     (folder / "model.ckpt").write_bytes(data[: len(data) // 2])
     (problem,) = check_weights(folder)
     assert problem.startswith(f"{folder / 'model.ckpt'}: unreadable")
+
+
+def test_the_cli_names_a_renamed_tensor_and_exits_non_zero(tmp_path, capsys):
+    from g4splat.cli import main as g4splat_main
+
+    assert g4splat_main(["weights", "tiny", "--backend", "viewcrafter", "--out", str(tmp_path)]) == 0
+    assert g4splat_main(["weights", "check", "--backend", "viewcrafter", str(tmp_path)]) == 0
+    file = tmp_path / "viewcrafter" / "model.ckpt"
+    state = torch.load(file, weights_only=True)
+    state["state_dict"]["first_stage_model.quant_conv.bias_x"] = state["state_dict"].pop("first_stage_model.quant_conv.bias")
+    torch.save(state, file)
+    capsys.readouterr()
+    assert g4splat_main(["weights", "check", "--backend", "viewcrafter", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert f"{file}: missing tensor first_stage_model.quant_conv.bias" in err
+    assert f"{file}: unexpected tensor first_stage_model.quant_conv.bias_x" in err
