@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from g4splat.bench._output import emit
-from g4splat.bench.recon import DEFAULT_SCENES, ensure_scene, parse_scenes
+from g4splat.bench.recon import DEFAULT_SCENES, add_split_argument, ensure_split_scene, parse_scenes, split_suffix
 from g4splat.depth_init.config import DepthBackendKind
 from g4splat.errors import UserError
 
@@ -37,6 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--views", type=int, help="training views (default: the scene's split.json, 5)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the stages (default 0)")
     parser.add_argument("--work", type=Path, default=Path("out/bench_depth"), help="scenes and runs folder")
+    add_split_argument(parser)
     parser.set_defaults(func=run)
 
 
@@ -83,6 +84,9 @@ def nearest_at_size(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return nearest_resample(values, shape[1], shape[0])
 
 
+SUPERVISING_SOURCES = ("PLANE", "CHART", "INITIAL", "LAYOUT")
+
+
 def _within(depth: np.ndarray | None, mask: np.ndarray) -> np.ndarray | None:
     return None if depth is None else np.where(mask, depth, np.nan)
 
@@ -111,7 +115,9 @@ def view_errors(
         'chart_filled', 'plane_aware_measured', 'plane_aware_filled', 'plane_aware_supervised'}:
         each AbsRel, delta < 1.25 (%) and ground-truth coverage, or None when nothing is
         comparable. `chart_measured` is what supervises the `matcha` rows and
-        `plane_aware_supervised` (every source but FILLED) what supervises the `pm` rows.
+        `plane_aware_supervised` (every source but FILLED) what supervises the `pm` rows, and
+        `plane_aware_<source>` splits it by where each pixel came from (plane, chart, initial,
+        layout); their `gt_coverage` is the share of the view's pixels each supervises.
     """
     from g4splat.planes.plane_depth import DepthSource
 
@@ -120,7 +126,8 @@ def view_errors(
     chart_full = _at_size(chart, shape) if chart is not None else None
     plane_full = _at_size(plane_aware, shape) if plane_aware is not None else None
     measured_full = nearest_at_size(measured, shape).astype(bool) if measured is not None else None
-    supervised = nearest_at_size(source, shape) != DepthSource.FILLED if source is not None else None
+    source_full = nearest_at_size(source, shape) if source is not None else None
+    supervised = source_full != DepthSource.FILLED if source_full is not None else None
 
     def score(depth: np.ndarray | None) -> dict[str, float] | None:
         return _metrics(depth, gt) if depth is not None else None
@@ -139,6 +146,10 @@ def view_errors(
         "plane_aware_measured": split(plane_full, measured_full),
         "plane_aware_filled": split(plane_full, None if measured_full is None else ~measured_full),
         "plane_aware_supervised": split(plane_full, supervised),
+        **{
+            f"plane_aware_{kind.name.lower()}": split(plane_full, None if source_full is None else source_full == kind)
+            for kind in (DepthSource[name] for name in SUPERVISING_SOURCES)
+        },
     }
 
 
@@ -255,7 +266,7 @@ def run(args: argparse.Namespace) -> int:
     results = []
     for kind, seed in scenes:
         label = f"{kind}:{seed}"
-        scene = ensure_scene(args.work / "scenes" / f"{kind}-{seed}", kind, seed)
+        scene = ensure_split_scene(args.work, kind, seed, args.split)
         for backend in backends:
             absent = backend_absent(backend, args.preset)
             if absent:
@@ -263,11 +274,19 @@ def run(args: argparse.Namespace) -> int:
                 continue
             print(f"bench depth: {label} {backend.value}", file=sys.stderr, flush=True)
             views = f"-v{args.views}" if args.views else ""
-            out = args.work / "runs" / f"{kind}-{seed}-{backend.value}-{args.preset}{views}-s{args.seed}"
+            split = split_suffix(args.split)
+            out = args.work / "runs" / f"{kind}-{seed}{split}-{backend.value}-{args.preset}{views}-s{args.seed}"
             manifest = run_front_end(scene, out, backend, args)
             sheet = args.work / "sheets" / f"{out.name}.png"
             results.append(
                 {"scene": label, "backend": backend.value, **scene_backend_result(scene, out, manifest, sheet)}
             )
-    emit("depth", results, preset=args.preset, views=args.views or 5, backends=[b.value for b in backends])
+    emit(
+        "depth",
+        results,
+        preset=args.preset,
+        views=args.views or 5,
+        split=args.split,
+        backends=[b.value for b in backends],
+    )
     return 0
