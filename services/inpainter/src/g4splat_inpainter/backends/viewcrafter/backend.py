@@ -17,10 +17,10 @@ from g4splat_shared.enums import InpainterBackend
 from g4splat_shared.inpaint_protocol import InpaintImages, InpaintRequest
 
 from g4splat_inpainter.backends.base import BackendUnavailable, checked_weights_folder
+from g4splat_inpainter.backends.tiny_tokenizer import write_tokenizer
 from g4splat_inpainter.backends.viewcrafter.config import ViewCrafterConfig, preset, read_config
 from g4splat_inpainter.backends.viewcrafter.model import ViewCrafterModel, init_random
 from g4splat_inpainter.backends.viewcrafter.schedule import schedule_buffers
-from g4splat_inpainter.backends.tiny_tokenizer import write_tokenizer
 from g4splat_inpainter.backends.viewcrafter.tokenizer import TOKENIZER_DIR, PromptTokenizer
 from g4splat_inpainter.backends.viewcrafter.video import clip_frames, plan_clips, to_target
 from g4splat_inpainter.backends.viewcrafter.weights import check_weights, checkpoint_file, read_state_dict
@@ -57,9 +57,10 @@ class Backend:
         path = checkpoint_file(folder, config)
         with torch.device("meta"):
             model = ViewCrafterModel(config)
-        # Memory-mapped only when the weights are copied to a GPU: on the CPU they would keep
-        # reading the file for the worker's lifetime.
-        model.load_state_dict(read_state_dict(path, mmap=runtime.on_cuda), strict=True, assign=True)
+        # Memory-mapped only when the weights are copied to a GPU: kept on the CPU they would
+        # read the file for the worker's lifetime.
+        mmap = runtime.on_cuda and not runtime.cpu_offload
+        model.load_state_dict(read_state_dict(path, mmap=mmap), strict=True, assign=True)
         self._install(model, PromptTokenizer(folder / TOKENIZER_DIR), runtime)
         log.info("viewcrafter %s loaded from %s on %s", config.variant, path, runtime.device)
 
