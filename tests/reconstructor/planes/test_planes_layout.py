@@ -178,3 +178,20 @@ def test_measured_floor_pixels_outside_the_handheld_band_do_not_place_the_floor(
     # Only table tops: camera heights instead.
     heights, source = room_heights(_planes(), centres, UP, config, 1.0, measured_floor=np.full(2000, 0.42))
     assert source == "camera heights"
+
+
+def test_republished_depth_keeps_the_earlier_layout_pixels():
+    from g4splat.planes.layout_views import with_published_layout
+
+    source = np.full((H, W), DepthSource.FILLED, np.uint8)
+    source[:, :10] = DepthSource.PLANE
+    depth = PlaneAwareDepth(np.full((H, W), 3.0, np.float32), np.zeros((H, W, 3), np.float32), source, None)
+    earlier_source = np.full((H, W), DepthSource.LAYOUT, np.uint8)
+    earlier_source[:, 30:] = DepthSource.FILLED
+    earlier_normals = np.zeros((H, W, 3), np.float32)
+    earlier_normals[..., 2] = -1
+    kept = with_published_layout(depth, np.full((H, W), 2.0, np.float32), earlier_normals, earlier_source)
+    assert (kept.source[:, :10] == DepthSource.PLANE).all() and np.allclose(kept.depth[:, :10], 3.0)
+    assert (kept.source[:, 10:30] == DepthSource.LAYOUT).all() and np.allclose(kept.depth[:, 10:30], 2.0)
+    assert (kept.source[:, 30:] == DepthSource.FILLED).all()
+    assert np.allclose(kept.normals[:, 10:30], [0, 0, -1])

@@ -17,7 +17,7 @@ import numpy as np
 from g4splat_shared.camera import Camera
 
 from g4splat.config import PipelineConfig
-from g4splat.planes.files import INDEX_FILE, PLANES_DIR, ViewPlaneDepth, membership_path, save_index
+from g4splat.planes.files import INDEX_FILE, PLANES_DIR, ViewPlaneDepth, load_view, membership_path, save_index
 from g4splat.planes.global_planes import SavedMembership
 from g4splat.planes.plane_masks import NO_PLANE, PlaneMasks, mean_normals
 from g4splat.planes.scene_planes import PlaneView, detect_planes, fit_scene_planes
@@ -153,7 +153,7 @@ def planes_with_generated(
     planes_config = config.planes
     index = _published_index(out_dir)
     previous = SavedMembership.load(membership_path(out_dir))
-    training, curvature = load_plane_views(out_dir, planes_config.resolution)
+    training, curvature = load_plane_views(out_dir, planes_config.resolution, with_uncharted=planes_config.layout.enabled)
     clash = {v.name for v in training} & {v.name for v in generated}
     if clash:
         raise ValueError(f"generated views must not reuse training view names: {sorted(clash)}")
@@ -180,7 +180,10 @@ def planes_with_generated(
     report(0.8, "plane-aware depth")
     for view in generated:
         curvature[view.name] = depth_curvature(view.depth, view.normals, view.camera)
-    depths, maps, entries = publish_plane_depth(out_dir, views, masks, planes, planes_config, curvature)
+    earlier = {name: load_view(out_dir, name) for name in published if name in {v.name for v in training}}
+    depths, maps, entries = publish_plane_depth(
+        out_dir, views, masks, planes, planes_config, curvature, published=earlier
+    )
     planes.membership.save(membership_path(out_dir))
     report(0.9, "exports")
     write_exports(out_dir, views, masks, depths, planes)

@@ -250,6 +250,22 @@ def with_layout(
     return replace(depth, depth=out_depth, normals=normals, source=source)
 
 
+def with_published_layout(depth: PlaneAwareDepth, published_depth: np.ndarray, published_normals: np.ndarray, published_source: np.ndarray) -> PlaneAwareDepth:
+    """`depth` with the LAYOUT pixels of a view's earlier published maps (same size) put back
+    where it has nothing better (FILLED or INVALID): the generative loops recompute the training
+    views' plane-aware depth after new views join the planes, and the layout must not be lost."""
+    if published_source.shape != depth.source.shape:
+        return depth
+    take = (published_source == DepthSource.LAYOUT) & np.isin(depth.source, [DepthSource.FILLED, DepthSource.INVALID])
+    if not take.any():
+        return depth
+    out_depth, normals, source = depth.depth.copy(), depth.normals.copy(), depth.source.copy()
+    out_depth[take] = published_depth[take]
+    normals[take] = published_normals[take]
+    source[take] = DepthSource.LAYOUT
+    return replace(depth, depth=out_depth, normals=normals, source=source)
+
+
 @dataclass(frozen=True)
 class SceneLayout:
     """The layout of the views that needed one.

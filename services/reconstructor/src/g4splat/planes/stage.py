@@ -29,7 +29,14 @@ from g4splat.planes.files import (
     save_layout,
     save_view,
 )
-from g4splat.planes.layout_views import SceneLayout, layout_note, layout_summary, scene_layout, with_layout
+from g4splat.planes.layout_views import (
+    SceneLayout,
+    layout_note,
+    layout_summary,
+    scene_layout,
+    with_layout,
+    with_published_layout,
+)
 from g4splat.planes.plane_depth import DepthSource, PlaneAwareDepth
 from g4splat.planes.plane_masks import PlaneMasks
 from g4splat.planes.scene_planes import PlaneView, ScenePlanes, detect_planes, fit_scene_planes, view_plane_depth
@@ -169,6 +176,7 @@ def publish_plane_depth(
     curvature: Mapping[str, np.ndarray],
     layout: SceneLayout | None = None,
     base: Mapping[str, PlaneAwareDepth] | None = None,
+    published: Mapping[str, ViewPlaneDepth] | None = None,
 ) -> tuple[dict[str, PlaneAwareDepth], dict[str, ViewPlaneDepth], list[dict[str, Any]]]:
     """Compute and save every view's plane-aware depth (`work/planes/<stem>.*.npy`).
 
@@ -176,6 +184,8 @@ def publish_plane_depth(
         curvature: view name -> [H, W] mean curvature off the planes (0 is written on them).
         layout: the layouts of the views that got one (`scene_layout`), or None.
         base: the views' plane-aware depth before the layout, when already computed.
+        published: the views' earlier published maps, whose LAYOUT pixels are kept (the
+            generative loops republish the training views).
     Returns:
         (plane-aware depth, the published maps, index entries), per view in order.
     """
@@ -184,6 +194,9 @@ def publish_plane_depth(
         depth = base[view.name] if base is not None else view_plane_depth(view, masks[view.name], planes, config)
         if layout is not None and view.name in layout.views:
             depth = with_layout(depth, layout.views[view.name], layout.regions[view.name], config.layout)
+        if published is not None and view.name in published:
+            earlier = published[view.name]
+            depth = with_published_layout(depth, earlier.depth, earlier.normals, earlier.source)
         depths[view.name] = depth
         on_plane = depth.source == DepthSource.PLANE
         view_curvature = np.where(on_plane, 0.0, curvature[view.name]).astype(np.float32)
