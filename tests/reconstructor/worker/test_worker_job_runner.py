@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 import subprocess
 import sys
 import threading
@@ -175,6 +176,14 @@ def test_a_lease_held_by_a_dead_process_here_is_taken_over_at_once(store):
     store.acquire_lease(job.id, dead, 600)
     result = _run(store, job.id, [WriteStage("train", Counts())])
     assert result.outcome is Outcome.SUCCEEDED and result.attempt == 2
+
+
+def test_a_holder_in_another_pid_namespace_of_this_host_is_never_judged_dead():
+    """Containers with host networking share the host name, not the pids: wait for the TTL."""
+    space = new_holder().split(":")[0]
+    host = socket.gethostname()
+    assert space.startswith(host)
+    assert not holder_is_dead_here(f"{host}.1:{_dead_pid()}:elsewhere")
 
 
 def test_cancel_stops_a_running_job(store):

@@ -23,20 +23,34 @@ from g4splat_shared.jobs import JobRecord, Lease, utc_now
 log = logging.getLogger(__name__)
 
 
+def process_space() -> str:
+    """The host and pid namespace this process's pids mean something in: ``hostname.nsinode``.
+
+    Containers with host networking share the host's name but not its pids, so the name
+    alone cannot tell whether a holder's pid is one that this process can see.
+    """
+    try:
+        namespace = os.readlink("/proc/self/ns/pid").partition("[")[2].rstrip("]")
+    except OSError:
+        namespace = ""
+    host = socket.gethostname()
+    return f"{host}.{namespace}" if namespace else host
+
+
 def new_holder() -> str:
-    """A lease holder id unique to one attempt: ``hostname:pid:uuid``."""
-    return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:12]}"
+    """A lease holder id unique to one attempt: ``hostname.nsinode:pid:uuid``."""
+    return f"{process_space()}:{os.getpid()}:{uuid.uuid4().hex[:12]}"
 
 
 def holder_is_dead_here(holder: str) -> bool:
-    """Whether `holder` names a process on this host (this container) that no longer exists.
+    """Whether `holder` names a process of this host and pid namespace that no longer exists.
 
     Such a lease can be taken over at once instead of waiting out its TTL. A live process with
     a recycled pid keeps its lease until expiry, which is only slower, never wrong.
     """
     host, _, rest = holder.partition(":")
     pid_text = rest.partition(":")[0]
-    if host != socket.gethostname() or not pid_text.isdigit():
+    if host != process_space() or not pid_text.isdigit():
         return False
     pid = int(pid_text)
     if pid == os.getpid():
