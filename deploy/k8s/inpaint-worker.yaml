@@ -1,4 +1,5 @@
-# One pod per GPU, one worker process per pod: the model is loaded once per process.
+# The weight-free inpainter (OpenCV Telea) on the CPU; the diffusion backends run on GPUs
+# (inpaint-diffusion.yaml). The reconstructor image holds the inpainter package.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -16,15 +17,15 @@ spec:
       terminationGracePeriodSeconds: 120
       containers:
         - name: worker
-          image: g4splat-inpainter:latest
+          image: g4splat-reconstructor:latest
           command: [g4splat, worker, inpaint, --pool, prefork, --concurrency, "1"]
           env:
-            - {name: G4SPLAT_INPAINT_DEVICE, value: cuda}
+            - {name: G4SPLAT_INPAINT_BACKENDS, value: opencv}
           envFrom:
             - configMapRef: {name: g4splat-config}
           resources:
-            requests: {cpu: "2", memory: 16Gi}
-            limits: {memory: 32Gi, nvidia.com/gpu: 1}
+            requests: {cpu: "1", memory: 1Gi}
+            limits: {memory: 4Gi}
           volumeMounts: [{name: store, mountPath: /data}]
       volumes:
         - name: store

@@ -10,3 +10,4 @@ resources:
   - api.yaml
   - reconstruct-worker.yaml
   - inpaint-worker.yaml
+  - inpaint-diffusion.yaml

@@ -9,3 +9,15 @@ spec:
   resources:
     requests:
       storage: 200Gi
+---
+# The diffusion models' weights, <backend>/ folders (read-only to the inpaint workers); filled
+# by the operator, never downloaded by the service.
+apiVersion: v1
+kind: PersistentVolumeClaim
+metadata:
+  name: g4splat-weights
+spec:
+  accessModes: [ReadOnlyMany]
+  resources:
+    requests:
+      storage: 100Gi

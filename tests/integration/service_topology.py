@@ -26,9 +26,14 @@ def compose() -> dict:
     return yaml.safe_load(COMPOSE_FILE.read_text())
 
 
-def compose_commands() -> dict[str, list[str]]:
-    """Service name -> its command (argv) in docker-compose.yml."""
-    return {name: [str(a) for a in service["command"]] for name, service in compose()["services"].items()}
+def compose_commands(profiles: bool = False) -> dict[str, list[str]]:
+    """Service name -> its command (argv) in docker-compose.yml: those `docker compose up` starts,
+    or with `profiles` also those of the profiles (the diffusion inpainters)."""
+    return {
+        name: [str(a) for a in service["command"]]
+        for name, service in compose()["services"].items()
+        if profiles or not service.get("profiles")
+    }
 
 
 def serve_commands() -> dict[str, list[str]]:
