@@ -6,7 +6,7 @@ DEMO_OUT ?= out/demo
 # leaves its lock file behind) can never stall this one.
 export G4SPLAT_EXTENSIONS_DIR ?= $(CURDIR)/$(VENV)/torch_extensions
 
-.PHONY: setup demo test serve serve-stop bench
+.PHONY: setup demo test test-compose soak serve serve-stop bench
 
 $(VENV)/.setup-done: scripts/setup.sh shared/pyproject.toml services/reconstructor/pyproject.toml services/inpainter/pyproject.toml
 	bash scripts/setup.sh
@@ -19,6 +19,14 @@ demo: setup
 
 test: setup
 	$(PY) -m pytest tests
+
+# docker-compose.yml on a real Docker engine (installed and started when missing; see README).
+test-compose: setup
+	$(PY) -m pytest tests/compose
+
+# The full soak under faults; its JSON report goes to out/soak.json.
+soak: setup
+	$(PY) tests/compose/soak.py --jobs 20 --workers 2 --kill-every 15 --out out/soak.json
 
 serve: setup
 	bash scripts/serve.sh start

@@ -65,3 +65,10 @@ services:
     environment:
       <<: *test-env
       G4SPLAT_INPAINT_BACKENDS: mock,opencv
+
+  # Built and run by test_compose_diffusion.py with `docker run` (its GPU reservation has no
+  # device here); the machine's CPU torch wheel replaces PyPI's CUDA build.
+  inpaint-see3d:
+    build: *test-build
+    image: ${G4_TEST_INPAINTER_IMAGE}
+    network_mode: host

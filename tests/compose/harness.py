@@ -33,16 +33,16 @@ LOCAL_FILES = REPO_ROOT / "deploy" / "docker" / "local"
 APT_LOCK = "/tmp/g4-apt.lock"
 APT_PACKAGES = ("docker.io", "docker-compose", "debootstrap")
 
-BASE_TAG = "localbase:bookworm"
-# What the base image is made of; its digest labels the image, so a changed recipe remakes it.
+BASE_NAME = "localbase"
+# What the base image is made of; its digest is in the image's tag, so a changed recipe remakes it.
 BASE_RECIPE = {
     "suite": "bookworm",
     "variant": "minbase",
     # python3 for the images; redis-server, so that the test Redis needs no registry either.
     "include": ["python3", "python3-venv", "ca-certificates", "redis-server"],
 }
-RECIPE_LABEL = "org.g4splat.base-recipe"
 RECONSTRUCTOR_IMAGE = "g4splat-reconstructor:compose-test"
+INPAINTER_IMAGE = "g4splat-inpainter:compose-test"
 # Owner -> API key of the test projects.
 TEST_KEYS = {"alice": "compose-alice-key", "bob": "compose-bob-key"}
 
@@ -131,12 +131,11 @@ class Engine:
             time.sleep(0.5)
 
     def base_image(self) -> str:
-        """The debootstrap base image, made once per recipe (about two minutes) and reused."""
-        digest = hashlib.sha256(json.dumps(BASE_RECIPE, sort_keys=True).encode()).hexdigest()[:16]
-        found = _run(["docker", "image", "inspect", BASE_TAG, "--format", f'{{{{index .Config.Labels "{RECIPE_LABEL}"}}}}'],
-                     check=False)
-        if found.returncode == 0 and found.stdout.strip() == digest:
-            return BASE_TAG
+        """The debootstrap base image, made once per recipe (a few minutes) and reused."""
+        digest = hashlib.sha256(json.dumps(BASE_RECIPE, sort_keys=True).encode()).hexdigest()[:12]
+        tag = f"{BASE_NAME}:{BASE_RECIPE['suite']}-{digest}"
+        if _run(["docker", "image", "inspect", tag], check=False).returncode == 0:
+            return tag
         root = self.workdir / "rootfs"
         shutil.rmtree(root, ignore_errors=True)
         recipe = BASE_RECIPE
@@ -144,13 +143,12 @@ class Engine:
               recipe["suite"], str(root), _debian_mirror()], timeout_s=1800)
         tar = subprocess.Popen(["tar", "-C", str(root), "-c", "."], stdout=subprocess.PIPE)
         try:
-            _run(["docker", "import", "--change", f"LABEL {RECIPE_LABEL}={digest}", "-", BASE_TAG],
-                 timeout_s=900, stdin=tar.stdout)
+            _run(["docker", "import", "-", tag], timeout_s=900, stdin=tar.stdout)
         finally:
             tar.stdout.close()
             tar.wait()
         shutil.rmtree(root, ignore_errors=True)
-        return BASE_TAG
+        return tag
 
     def close(self) -> None:
         """Stop the dockerd this object started (TERM, then KILL); one it found running stays."""
@@ -219,6 +217,7 @@ class ComposeProject:
             DOCKER_BUILDKIT="0",
             G4_TEST_BASE_IMAGE=self.base_image,
             G4_TEST_IMAGE=RECONSTRUCTOR_IMAGE,
+            G4_TEST_INPAINTER_IMAGE=INPAINTER_IMAGE,
             G4_TEST_API_PORT=str(self.api_port),
             G4_TEST_REDIS_PORT=str(self.redis_port),
             G4SPLAT_API_KEYS=keys,
@@ -236,6 +235,30 @@ class ComposeProject:
         start = time.monotonic()
         self.compose("build", "api", timeout_s=3600)
         return time.monotonic() - start
+
+    def build_inpainter(self) -> float:
+        """Build the diffusion inpainter image (the `inpaint-see3d` service's); seconds it took."""
+        stage_local_files()
+        start = time.monotonic()
+        self.compose("--profile", "see3d", "build", "inpaint-see3d", timeout_s=3600)
+        return time.monotonic() - start
+
+    def run_inpainter(self, backend: str, weights: Path | None) -> str:
+        """Start the inpainter image as compose's `inpaint-<backend>` runs it, without the GPU
+        (none here), `weights` mounted at its weights folder; the container id (see `close`)."""
+        name = f"{self.name}_inpaint-{backend}_run"
+        argv = ["docker", "run", "-d", "--name", name, "--network", "host",
+                "--label", f"com.docker.compose.project={self.name}",
+                "-e", f"G4SPLAT_REDIS_URL=redis://127.0.0.1:{self.redis_port}/0",
+                "-e", "G4SPLAT_ARTIFACT_ROOT=/data/store", "-e", "G4SPLAT_WEIGHTS_DIR=/data/weights",
+                "-e", f"G4SPLAT_INPAINT_BACKENDS={backend}", "-e", "G4SPLAT_INPAINT_DEVICE=cpu", "-e", "HF_HUB_OFFLINE=1"]
+        if weights is not None:
+            argv += ["-v", f"{weights}:/data/weights:ro"]
+        argv += [INPAINTER_IMAGE, "g4splat", "worker", "inpaint", "--pool", "prefork", "--concurrency", "1"]
+        return _run(argv).stdout.strip()
+
+    def wait_exit(self, container: str, timeout_s: float = 180) -> int:
+        return int(_run(["docker", "wait", container], timeout_s=timeout_s).stdout.strip())
 
     def up(self, *services: str, scale: dict[str, int] | None = None) -> None:
         args = ["up", "-d", "--no-build"]
@@ -277,9 +300,16 @@ class ComposeProject:
         rows = [line.split() for line in out.splitlines() if line.strip()]
         return [cid for cid, _ in sorted(rows, key=lambda row: int(row[1]))]
 
-    def kill(self, container: str) -> None:
-        """SIGKILL one container (its restart policy brings it back)."""
+    def kill(self, container: str, restart_wait_s: float = 10) -> None:
+        """SIGKILL one container; its restart policy brings it back, else (an engine that counts
+        a kill as a stop) `docker start` does, as an operator would."""
         _run(["docker", "kill", "--signal", "KILL", container])
+        deadline = time.monotonic() + restart_wait_s
+        while time.monotonic() < deadline:
+            if _run(["docker", "inspect", "--format", "{{.State.Running}}", container]).stdout.strip() == "true":
+                return
+            time.sleep(0.5)
+        _run(["docker", "start", container])
 
     def restart_redis_empty(self) -> None:
         """Kill Redis, remove its container and its data volume, and start a new, empty one."""

@@ -173,6 +173,7 @@ def main() -> int:
     text = json.dumps(asdict(report), indent=2)
     print(text)
     if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(text + "\n")
     return 0 if report.completed == report.jobs and report.duplicated == 0 else 1
 
