@@ -32,5 +32,14 @@ def repo_root() -> Path:
     return REPO_ROOT
 
 
+@pytest.hookimpl(wrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
+    """Keeps each test's call report as `item.rep_call`, so fixtures can show logs on failure."""
+    report = yield
+    if report.when == "call":
+        item.rep_call = report
+    return report
+
+
 # Real-process fixtures (redis_server, redis_url, dead_redis_url) for every test package.
 pytest_plugins = ["fixtures.redis_server"]

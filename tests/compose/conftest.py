@@ -62,11 +62,3 @@ def _show_logs_on_failure(request: pytest.FixtureRequest) -> Iterator[None]:
     if report is not None and report.failed and "project" in request.fixturenames:
         print(request.getfixturevalue("project").logs())
 
-
-@pytest.hookimpl(wrapper=True, tryfirst=True)
-def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
-    report = yield
-    if report.when == "call":
-        item.rep_call = report
-    return report
-

@@ -23,14 +23,6 @@ def service_processes(tmp_path: Path, request: pytest.FixtureRequest) -> Iterato
         print(service.tails())
 
 
-@pytest.hookimpl(wrapper=True, tryfirst=True)
-def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
-    report = yield
-    if report.when == "call":
-        item.rep_call = report
-    return report
-
-
 @pytest.fixture(scope="session")
 def native_rasterizer() -> None:
     """Build the native CPU rasterizer before any worker needs it (a no-op when it is built).
