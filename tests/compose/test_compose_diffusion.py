@@ -15,6 +15,7 @@ pytestmark = [pytest.mark.compose, pytest.mark.timeout(3600)]
 
 
 def _tiny_weights(backend: str, out: Path) -> None:
+    """A tiny random model in the published layout, in `out/<backend>/`."""
     cmd = [str(Path(sys.executable).parent / "g4splat"), "weights", "tiny", "--backend", backend, "--out", str(out)]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     if done.returncode != 0:
@@ -31,7 +32,7 @@ def test_the_see3d_worker_needs_its_weights_and_then_serves_its_queue(project, t
     assert "cannot serve what it was asked to" in log and "see3d" in log, log
 
     weights = tmp_path / "weights"
-    _tiny_weights("see3d", weights / "see3d")
+    _tiny_weights("see3d", weights)  # writes weights/see3d/
     serving = project.run_inpainter("see3d", weights=weights)
     deadline = time.monotonic() + 300
     while " ready." not in (log := project.container_logs(serving)):
