@@ -1,5 +1,6 @@
 """Soak under faults: jobs on scaled workers while a worker is SIGKILLed every few seconds and
-Redis is restarted without its data once; a JSON report of what became of every job.
+Redis is restarted without its data once (both from the moment a job is mid-way); a JSON
+report of what became of every job.
 
     python tests/compose/soak.py --jobs 20 --workers 2 --kill-every 15 --out soak.json
 
@@ -27,7 +28,7 @@ import httpx
 sys.path[:0] = [str(Path(__file__).resolve().parent), str(Path(__file__).resolve().parents[1])]
 
 from harness import TEST_KEYS, ComposeProject, Engine  # noqa: E402
-from integration.service_client import FINAL, EventFollower  # noqa: E402
+from integration.service_client import FINAL, EventFollower, mid_job  # noqa: E402
 from uploads import make_uploads  # noqa: E402
 
 HEADERS = {"Authorization": f"Bearer {TEST_KEYS['alice']}"}
@@ -86,8 +87,10 @@ def _finished_attempts(project: ComposeProject, job_ids: list[str]) -> dict[str,
 
 
 def run_soak(project: ComposeProject, scene_zip: Path, jobs: int = 20, workers: int = 2, kill_every_s: float = 15,
-             restart_redis: bool = True, timeout_s: float = 3600) -> SoakReport:
-    """Submit `jobs`, inject the faults until every job is final (or `timeout_s`), and report."""
+             restart_redis: bool = True, timeout_s: float = 3600, max_kills: int | None = None) -> SoakReport:
+    """Submit `jobs`, inject the faults until every job is final (or `timeout_s`), and report.
+
+    `max_kills` stops the kills after that many (None: until the end)."""
     project.up("reconstruct-worker", scale={"reconstruct-worker": workers})
     project.wait_workers("reconstruct-worker", workers)
     report = SoakReport(jobs=jobs, workers=workers, kill_every_s=kill_every_s)
@@ -102,8 +105,9 @@ def run_soak(project: ComposeProject, scene_zip: Path, jobs: int = 20, workers: 
     followers = [EventFollower(project.api_url, job_id, headers=HEADERS) for job_id in ids]
 
     status: dict[str, dict] = {}
-    next_kill = time.monotonic() + kill_every_s
-    redis_at = start + max(kill_every_s * 1.5, 20) if restart_redis else None
+    # The faults start once a job is mid-way (a kill, then the Redis wipe), then a kill every
+    # `kill_every_s`: so they hit running jobs however fast the machine is.
+    next_kill: float | None = None
     victim = 0
     while time.monotonic() - start < timeout_s:
         for job_id in ids:
@@ -112,18 +116,18 @@ def run_soak(project: ComposeProject, scene_zip: Path, jobs: int = 20, workers: 
         if all(job["status"] in FINAL for job in status.values()):
             break
         now = time.monotonic()
-        if redis_at is not None and now >= redis_at:
+        first = next_kill is None and any(mid_job(job) for job in status.values() if "stages" in job)
+        due = next_kill is not None and now >= next_kill and (max_kills is None or report.kills < max_kills)
+        if first or due:
+            containers = project.containers("reconstruct-worker")
+            project.kill(containers[victim % len(containers)])
+            victim += 1
+            report.kills += 1
+            next_kill = time.monotonic() + kill_every_s
+        if first and restart_redis:
             project.restart_redis_empty()
             report.redis_restarts += 1
-            redis_at = None
-        if now >= next_kill:
-            containers = project.containers("reconstruct-worker")
-            if containers:
-                project.kill(containers[victim % len(containers)])
-                victim += 1
-                report.kills += 1
-            next_kill = now + kill_every_s
-        time.sleep(1.0)
+        time.sleep(0.5)
     report.seconds = round(time.monotonic() - start, 1)
 
     for follower in followers:
@@ -154,6 +158,7 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--kill-every", type=float, default=15.0, help="seconds between worker SIGKILLs")
     parser.add_argument("--no-redis-restart", action="store_true")
+    parser.add_argument("--max-kills", type=int, help="stop killing after this many (default: never)")
     parser.add_argument("--timeout", type=float, default=5400.0)
     parser.add_argument("--workdir", type=Path, default=Path("out/soak"))
     parser.add_argument("--out", type=Path, help="also write the JSON report here")
@@ -166,7 +171,7 @@ def main() -> int:
         project.up()
         uploads = make_uploads(args.workdir / "uploads")
         report = run_soak(project, uploads.scene_zip, args.jobs, args.workers, args.kill_every,
-                          restart_redis=not args.no_redis_restart, timeout_s=args.timeout)
+                          restart_redis=not args.no_redis_restart, timeout_s=args.timeout, max_kills=args.max_kills)
     finally:
         project.close()
         engine.close()
