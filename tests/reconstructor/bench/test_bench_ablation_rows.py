@@ -10,7 +10,8 @@ from g4splat_shared.enums import InpainterBackend, Method
 
 from g4splat.bench import ablation
 from g4splat.generative import files
-from g4splat.pipeline.methods import INPAINTING_METHODS
+from g4splat.job import layout
+from g4splat.methods.registry import INPAINTING_METHODS
 
 
 def test_default_rows_are_the_papers_five():
@@ -40,6 +41,6 @@ def test_generated_views_are_counted_over_finished_loops(tmp_path):
                 files.save_png(files.view_file(tmp_path, loop, view.name, kind), np.zeros((4, 4, 3), np.uint8))
             files.save_npy(files.view_file(tmp_path, loop, view.name, "depth.npy"), np.ones((4, 4)))
         files.save_inpaint_record(tmp_path, files.InpaintRecord(loop, "opencv", f"rq-{loop}", {"ellipse": 4}, views))
-        files.loop_checkpoint(tmp_path, loop).write_bytes(b"x")
+        layout.loop_checkpoint(tmp_path, loop).write_bytes(b"x")
         files.save_loop_record(tmp_path, loop, {"loop": loop})
     assert ablation.generated_view_count(tmp_path) == 3

@@ -5,8 +5,8 @@ import json
 import pytest
 
 from g4splat.bench.recon import mean_of, parse_scenes, scene_result
-from g4splat.errors import UserError
-from g4splat.pipeline.manifest import Manifest, StageRecord
+from g4splat.core.errors import UserError
+from g4splat.job.manifest import Manifest, StageRecord
 
 
 def test_scene_list_is_parsed_and_checked():

@@ -19,7 +19,7 @@ from g4splat.charts.losses import (
     normal_structure_loss,
     sparse_fit_loss,
 )
-from g4splat.depth_init.projection import camera_tensors
+from g4splat.geometry.projection import camera_tensors
 
 
 def test_fit_loss_is_confidence_times_error_minus_log_confidence():

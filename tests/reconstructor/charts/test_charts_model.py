@@ -8,7 +8,7 @@ from charts_analytic import wall_camera
 
 from g4splat.charts.config import ChartsConfig
 from g4splat.charts.model import ChartDeformation, depth_bin_coordinates
-from g4splat.depth_init.projection import camera_tensors
+from g4splat.geometry.projection import camera_tensors
 
 
 def _model(depth: torch.Tensor, K: torch.Tensor, radius: float = 5.0) -> ChartDeformation:

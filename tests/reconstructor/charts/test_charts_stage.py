@@ -5,18 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from fixtures import box_room
 from g4splat_shared.enums import Method, Preset
 from g4splat_shared.scene_io import SparsePoints, write_colmap_text
 
+from fixtures import box_room
 from g4splat.charts.chart_set import ChartSet
 from g4splat.charts.supervision import with_chart_supervision
 from g4splat.config import resolve_config
 from g4splat.depth_init.files import InitialDepths
-from g4splat.pipeline.context import JobContext
-from g4splat.pipeline.methods import stages_for
-from g4splat.pipeline.runner import run_stages
-from g4splat.train.views import TrainView
+from g4splat.job.context import JobContext
+from g4splat.job.runner import run_stages
+from g4splat.methods.registry import stages_for
+from g4splat.render.views import TrainView
 
 WIDTH, HEIGHT = 96, 72
 

@@ -8,7 +8,7 @@ import torch
 from charts_analytic import HEIGHT, WIDTH, wall_camera, wall_depth
 
 from g4splat.charts.visibility import visibility_counts
-from g4splat.depth_init.projection import camera_tensors
+from g4splat.geometry.projection import camera_tensors
 
 
 def _inside_other(camera, other, depth) -> np.ndarray:

@@ -6,14 +6,14 @@ import json
 
 import numpy as np
 import pytest
-from fixtures import box_room
 from g4splat_shared.enums import StageStatus
+from g4splat_shared.scene_io.ply import read_vertex_ply
 from PIL import Image
 
+from fixtures import box_room
 from g4splat.cli import main
-from g4splat.export.ply import read_vertex_ply
 from g4splat.export.splats import attribute_names, read_splats_ply
-from g4splat.pipeline.manifest import Manifest
+from g4splat.job.manifest import Manifest
 
 STAGES = ["ingest", "poses", "points", "train", "render_test", "mesh", "export", "eval"]
 

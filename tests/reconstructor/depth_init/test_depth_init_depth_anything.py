@@ -4,10 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from g4splat_shared.enums import Preset
 
+from g4splat.core.settings import Settings
 from g4splat.depth_init.config import DepthAnythingSettings, DepthBackendKind, DepthInitConfig
 from g4splat.depth_init.depth_anything import WEIGHTS_SUBDIR, network_input_size
-from g4splat.depth_init.select import WEIGHTS_ENV, BackendUnavailable, resolve_backend
+from g4splat.depth_init.select import BackendUnavailable, resolve_backend
+from g4splat.methods.reconstruct import job_config
+
+WEIGHTS_ENV = "G4SPLAT_WEIGHTS_DIR"
 
 
 def test_input_size_follows_the_original_shorter_side_rule():
@@ -77,9 +82,15 @@ def test_tiny_model_loads_from_the_weights_folder_and_gives_a_full_size_disparit
     assert np.isfinite(estimate.values).all() and (estimate.confidence == 1.0).all()
 
 
-def test_weights_found_through_the_environment(weights_dir, monkeypatch):
+def test_weights_found_through_the_settings(weights_dir, monkeypatch):
+    """$G4SPLAT_WEIGHTS_DIR reaches the stage through Settings and the job's config, and only so."""
     monkeypatch.setenv(WEIGHTS_ENV, str(weights_dir))
-    assert resolve_backend(DepthInitConfig()).backend.name == "depth_anything_v2"
+    assert resolve_backend(DepthInitConfig()).backend.name == "mvs", "a stage reads no environment"
+    config = job_config(Preset.TEST, weights_dir=Settings().configured_weights_dir())
+    assert config.depth_init.weights_dir == weights_dir
+    assert resolve_backend(config.depth_init).backend.name == "depth_anything_v2"
+    monkeypatch.delenv(WEIGHTS_ENV)
+    assert Settings().configured_weights_dir() is None
 
 
 def test_without_weights_auto_falls_back_to_mvs_and_says_so(tmp_path, monkeypatch):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from fixtures import box_room
 from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 
+from fixtures import box_room
 from g4splat.depth_init.backend import DepthKind, DepthView
 from g4splat.depth_init.config import MvsConfig
 from g4splat.depth_init.mvs import (
@@ -18,8 +18,8 @@ from g4splat.depth_init.mvs import (
     plane_sweep,
     select_sources,
 )
-from g4splat.depth_init.projection import camera_tensors
 from g4splat.depth_init.resample import resample_depth
+from g4splat.geometry.projection import camera_tensors
 
 WIDTH, HEIGHT = 160, 120
 

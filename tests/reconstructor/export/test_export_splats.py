@@ -2,8 +2,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from g4splat_shared.scene_io.ply import read_vertex_ply, write_vertex_ply
 
-from g4splat.export.ply import read_vertex_ply, write_vertex_ply
 from g4splat.export.splats import (
     FLAT_SCALE_EPS,
     SplatSet,

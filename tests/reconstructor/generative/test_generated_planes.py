@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 import pytest
-from fixtures import box_room
 from g4splat_shared.camera import look_at
 from g4splat_shared.enums import Method, Preset
 
+from fixtures import box_room
 from g4splat.charts.chart_set import Chart, ChartSet
 from g4splat.config import PipelineConfig
 from g4splat.depth_init.align import AlignedDepth
@@ -23,7 +23,8 @@ from g4splat.generative.generated_planes import (
     saved_global_labels,
 )
 from g4splat.generative.new_view_depth import depth_normals
-from g4splat.pipeline.context import JobContext
+from g4splat.job.context import JobContext
+from g4splat.planes.config import PlanesConfig
 from g4splat.planes.files import load_plane_depths, membership_path
 from g4splat.planes.global_planes import SavedMembership
 from g4splat.planes.plane_depth import DepthSource
@@ -87,7 +88,7 @@ def grown(tmp_path_factory):
     planes_before = json.loads((out / "planes.json").read_text())
     old_wall = generated_view("loop1_000", (0.3, -0.2, 1.3), 0.15)  # the +x wall the photos show
     new_wall = generated_view("loop1_001", (0.0, 0.0, 1.2), np.pi + 0.2)  # the -x wall nobody saw
-    result = planes_with_generated(out, [old_wall, new_wall], PipelineConfig(), seed=0)
+    result = planes_with_generated(out, [old_wall, new_wall], PlanesConfig(), seed=0)
     return out, cams, before, planes_before, (old_wall, new_wall), result
 
 
@@ -168,7 +169,7 @@ def test_generated_plane_depth_is_published_and_returned(grown):
 def test_calling_again_keeps_every_id(grown):
     out, _, _, _, views, _ = grown
     first = SavedMembership.load(membership_path(out))
-    planes_with_generated(out, list(views), PipelineConfig(), seed=0)
+    planes_with_generated(out, list(views), PlanesConfig(), seed=0)
     again = SavedMembership.load(membership_path(out))
     assert again.members == first.members and again.next_id == first.next_id
 
@@ -178,4 +179,4 @@ def test_generated_names_must_differ_from_training_names(grown):
     from dataclasses import replace
 
     with pytest.raises(ValueError, match="training view names"):
-        planes_with_generated(out, [replace(old_wall, name=cams[0].name)], PipelineConfig(), seed=0)
+        planes_with_generated(out, [replace(old_wall, name=cams[0].name)], PlanesConfig(), seed=0)

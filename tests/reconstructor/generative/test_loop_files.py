@@ -16,9 +16,11 @@ from g4splat.generative.config import GenerativeConfig, LoopTraining
 from g4splat.generative.loop_stage import loop_train_config, surfels_before
 from g4splat.generative.plane_targets import lift_plane_points, plane_targets
 from g4splat.generative.report import thumbnail
+from g4splat.job import layout
+from g4splat.job.layout import TRAIN_CHECKPOINT_FILE as CHECKPOINT_FILE
+from g4splat.job.layout import current_surfels_path
 from g4splat.planes.files import ViewPlaneDepth
 from g4splat.train.config import TrainConfig
-from g4splat.train.stage import CHECKPOINT_FILE, current_surfels_path
 
 
 def camera(name: str, eye=(0.0, 0.0, 0.0), target=(0.0, 0.0, 1.0), size=(8, 6)) -> Camera:
@@ -46,23 +48,23 @@ def test_inpaint_record_round_trips_and_needs_its_files(tmp_path):
 
 
 def finish_loop(out, k):
-    files.loop_checkpoint(out, k).parent.mkdir(parents=True, exist_ok=True)
-    files.loop_checkpoint(out, k).write_bytes(b"x")
+    layout.loop_checkpoint(out, k).parent.mkdir(parents=True, exist_ok=True)
+    layout.loop_checkpoint(out, k).write_bytes(b"x")
     files.save_loop_record(out, k, {"loop": k})
 
 
 def test_the_newest_surfels_are_the_last_finished_loops(tmp_path):
     assert current_surfels_path(tmp_path) == tmp_path / CHECKPOINT_FILE
     finish_loop(tmp_path, 1)
-    files.loop_checkpoint(tmp_path, 2).parent.mkdir(parents=True)
-    files.loop_checkpoint(tmp_path, 2).write_bytes(b"x")  # no record: loop 2 did not finish
-    assert current_surfels_path(tmp_path) == files.loop_checkpoint(tmp_path, 1)
+    layout.loop_checkpoint(tmp_path, 2).parent.mkdir(parents=True)
+    layout.loop_checkpoint(tmp_path, 2).write_bytes(b"x")  # no record: loop 2 did not finish
+    assert current_surfels_path(tmp_path) == layout.loop_checkpoint(tmp_path, 1)
     finish_loop(tmp_path, 2)
     finish_loop(tmp_path, 10)
-    assert files.finished_loops(tmp_path) == [1, 2, 10]
-    assert current_surfels_path(tmp_path) == files.loop_checkpoint(tmp_path, 10)
+    assert layout.finished_loops(tmp_path) == [1, 2, 10]
+    assert current_surfels_path(tmp_path) == layout.loop_checkpoint(tmp_path, 10)
     assert surfels_before(tmp_path, 1) == tmp_path / CHECKPOINT_FILE
-    assert surfels_before(tmp_path, 3) == files.loop_checkpoint(tmp_path, 2)
+    assert surfels_before(tmp_path, 3) == layout.loop_checkpoint(tmp_path, 2)
 
 
 def test_plane_targets_lift_each_member_and_rank_by_points(tmp_path):

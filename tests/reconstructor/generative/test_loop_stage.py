@@ -15,10 +15,11 @@ from g4splat_shared.enums import StageStatus
 from g4splat.cli import main
 from g4splat.generative import files
 from g4splat.generative.report import REPORT_FILE
-from g4splat.inpaint.client import InpaintClient, InProcessTransport, using_inpaint_client
-from g4splat.pipeline.manifest import Manifest
-from g4splat.pipeline.runner import done_marker
-from g4splat.train.stage import current_surfels_path
+from g4splat.inpaint import client as inpaint_client
+from g4splat.inpaint.client import InpaintClient, InProcessTransport
+from g4splat.job import layout
+from g4splat.job.layout import current_surfels_path, done_marker
+from g4splat.job.manifest import Manifest
 from g4splat_inpainter.backends.mock import mock_fill
 
 pytestmark = pytest.mark.slow
@@ -38,11 +39,17 @@ class CountingTransport:
         return self.inner.run(request, images)
 
 
+def run_cli(argv: list[str], transport: CountingTransport) -> None:
+    """`g4splat ARGV`, its in-process inpaint client sending through `transport`."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(inpaint_client, "in_process_client", lambda *args, **kwargs: InpaintClient(transport))
+        assert main(argv) == 0
+
+
 def run_g4splat(scene, out, transport: CountingTransport) -> None:
     argv = ["run", "--input", str(scene), "--out", str(out), "--method", "g4splat", "--preset", "test",
             "--inpainter", "mock", "--quiet"]  # fmt: skip
-    with using_inpaint_client(InpaintClient(transport)):
-        assert main(argv) == 0
+    run_cli(argv, transport)
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +76,7 @@ def test_three_loops_run_between_training_and_the_test_renders(first_run):
     assert all(s.status is StageStatus.DONE for s in manifest.stages)
     assert manifest.config["generative"]["mask_source"] == "visibility", "the method's variant is recorded"
     assert manifest.config["generative"]["camera_source"] == "planes_and_ellipse"
-    assert current_surfels_path(out) == files.loop_checkpoint(out, 3), "later stages read the last loop's surfels"
+    assert current_surfels_path(out) == layout.loop_checkpoint(out, 3), "later stages read the last loop's surfels"
     assert (out / "mesh.ply").stat().st_size > 0
     summaries = {s.name: s.summary for s in manifest.stages}
     for k, name in enumerate(LOOPS, start=1):
@@ -150,23 +157,23 @@ def test_cameras_lists_the_generated_views(first_run, tiny_room):
 
 
 def test_gp_masks_by_alpha_and_takes_the_ellipse_only(tiny_room, tmp_path):
-    from g4splat.generative.visibility_mask import alpha_mask
-    from g4splat.mesh.surfel_render import render_surfels
-    from g4splat.pipeline.reconstruct import job_config
-    from g4splat.train.checkpoint import load_checkpoint
     from g4splat_shared.enums import Method, Preset
+
+    from g4splat.generative.visibility_mask import alpha_mask
+    from g4splat.methods.reconstruct import job_config
+    from g4splat.render.checkpoint import load_checkpoint
+    from g4splat.render.surfels import render_surfels
 
     argv = ["run", "--input", str(tiny_room), "--out", str(tmp_path), "--method", "gp", "--preset", "test",
             "--inpainter", "mock", "--set", "generative.loops=1", "--quiet"]  # fmt: skip
     transport = CountingTransport()
-    with using_inpaint_client(InpaintClient(transport)):
-        assert main(argv) == 0
+    run_cli(argv, transport)
     manifest = Manifest.load(tmp_path)
     names = [s.name for s in manifest.stages]
     assert "planes" not in names and names[names.index("train") + 1] == "loop1" and "loop2" not in names
     record = files.load_inpaint_record(tmp_path, 1)
     assert record.candidates == {"plane": 0, "ellipse": 8} and len(transport.requests) == 1
-    assert not (files.loop_dir(tmp_path, 1) / "visibility_grid.npz").exists(), "alpha masks need no grid"
+    assert not (layout.loop_dir(tmp_path, 1) / "visibility_grid.npz").exists(), "alpha masks need no grid"
     assert files.load_loop_record(tmp_path, 1)["depth_sources"] == {"chart": 5}
     config = job_config(Preset.TEST, method=Method.GP).generative
     model, _ = load_checkpoint(tmp_path / "work" / "train" / "surfels.pt")

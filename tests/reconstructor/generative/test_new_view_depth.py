@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fixtures import box_room
 from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 
-from g4splat.config import PipelineConfig
+from fixtures import box_room
 from g4splat.depth_init.backend import DepthEstimate, DepthKind
 from g4splat.depth_init.config import DepthBackendKind, DepthInitConfig
 from g4splat.depth_init.select import ResolvedBackend
@@ -131,7 +130,7 @@ def test_stereo_completes_the_unseen_half_of_a_generated_view():
     seen = np.zeros((H, W), bool)
     seen[:, : W // 2] = True
     rendered = [np.where(seen, d, np.nan) for d in truth]
-    config = PipelineConfig(depth_init=DepthInitConfig(backend=DepthBackendKind.MVS))
+    config = DepthInitConfig(backend=DepthBackendKind.MVS)
     notes: list[str] = []
     estimates = estimate_generated_depth(
         images[1:], cams[1:], rendered[1:], [seen, seen], config,
@@ -172,7 +171,7 @@ def test_monocular_disparity_is_aligned_on_the_seen_pixels(monkeypatch):
     seen[0][:, :40] = True  # view 1 sees nothing: its estimate cannot be aligned
     images = [np.zeros((H, W, 3), np.uint8)] * 2
     rendered = [np.where(s, d, np.nan) for s, d in zip(seen, truth)]
-    estimates = estimate_generated_depth(images, cams, rendered, seen, PipelineConfig())
+    estimates = estimate_generated_depth(images, cams, rendered, seen, DepthInitConfig())
     assert estimates[1] is None
     out = completed_depth(rendered[0], seen[0], estimates[0])
     assert np.allclose(out, truth[0], rtol=1e-4)
@@ -183,5 +182,5 @@ def test_stereo_without_any_seen_pixel_gives_no_estimate():
     images = [(box_room.render(c)[0] * 255).astype(np.uint8) for c in cams]
     nothing = [np.zeros((H, W), bool)] * 2
     rendered = [np.full((H, W), np.nan)] * 2
-    config = PipelineConfig(depth_init=DepthInitConfig(backend=DepthBackendKind.MVS))
+    config = DepthInitConfig(backend=DepthBackendKind.MVS)
     assert estimate_generated_depth(images, cams, rendered, nothing, config) == [None, None]

@@ -10,7 +10,7 @@ from PIL import Image
 from scipy import ndimage
 
 from g4splat.config import resolve_config
-from g4splat.pipeline.context import JobContext
+from g4splat.job.context import JobContext
 
 
 def texture(seed: int, width: int, height: int) -> np.ndarray:

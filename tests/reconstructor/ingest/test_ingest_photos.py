@@ -7,10 +7,11 @@ import pytest
 from ingest_helpers import job, texture, write_photos
 from PIL import Image
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.ingest.images import read_photo, working_size
 from g4splat.ingest.sources import natural_sorted
-from g4splat.ingest.stage import INGESTED_SCENE_DIR, IngestStage
+from g4splat.ingest.stage import IngestStage
+from g4splat.job.layout import INGESTED_SCENE_DIR
 
 _ORIENTATION, _EXIF_IFD, _FOCAL_35MM = 0x0112, 0x8769, 0xA405
 

@@ -4,7 +4,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from fixtures import box_room
 from g4splat_shared.camera import Distortion
 from g4splat_shared.scene_io import (
     SparsePoints,
@@ -18,7 +17,9 @@ from ingest_helpers import job, texture
 from PIL import Image
 from scipy import ndimage
 
-from g4splat.ingest.stage import INGESTED_SCENE_DIR, IngestStage
+from fixtures import box_room
+from g4splat.ingest.stage import IngestStage
+from g4splat.job.layout import INGESTED_SCENE_DIR
 
 DISTORTION = Distortion(k1=-0.12, k2=0.03, p1=0.002, p2=-0.001)
 

@@ -5,11 +5,12 @@ import pytest
 from ingest_helpers import job, panning_frames, write_video
 from PIL import Image
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.ingest.config import VideoConfig
 from g4splat.ingest.keyframes import min_keyframe_gap
-from g4splat.ingest.stage import INGESTED_SCENE_DIR, IngestStage
+from g4splat.ingest.stage import IngestStage
 from g4splat.ingest.video import extract_keyframes, score_frames
+from g4splat.job.layout import INGESTED_SCENE_DIR
 
 COUNT = 60
 BLURRED = {i for i in range(COUNT) if i % 3 != 1}  # two frames in three are smeared

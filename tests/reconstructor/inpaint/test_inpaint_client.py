@@ -15,8 +15,7 @@ from g4splat.inpaint import (
     InpaintTimeout,
     InProcessTransport,
     QueueTransport,
-    current_inpaint_client,
-    using_inpaint_client,
+    in_process_client,
 )
 from g4splat_inpainter.backends.mock import mock_fill
 
@@ -93,9 +92,11 @@ def test_queue_transport_reuses_a_stored_answer_without_sending(tmp_path):
     np.testing.assert_array_equal(out.images[0], stored)
 
 
-def test_using_inpaint_client_scopes_the_current_client():
-    outer = current_inpaint_client()
-    mine = InpaintClient(InProcessTransport(), job_id="job-x")
-    with using_inpaint_client(mine):
-        assert current_inpaint_client() is mine
-    assert current_inpaint_client() is outer
+def test_the_in_process_client_answers_here_for_the_local_job():
+    """What `g4splat run` passes its stages through the job context."""
+    target = _target()
+    client = in_process_client()
+    out = client.inpaint(InpainterBackend.MOCK, 5, [target])
+    assert client.job_id == "local"
+    assert len(out.images) == 1 and out.images[0].shape == (12, 16, 3)
+    np.testing.assert_array_equal(out.images[0][target.seen], target.image[target.seen])

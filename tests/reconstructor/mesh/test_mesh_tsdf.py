@@ -131,7 +131,7 @@ def test_small_components_are_dropped_and_indices_renumbered():
 def test_depth_view_selects_depth_masks_low_alpha_and_unmixes_background():
     from g4splat.mesh.config import FusedDepth
     from g4splat.mesh.extract import depth_view
-    from g4splat.mesh.surfel_render import SurfelRender
+    from g4splat.render.surfels import SurfelRender
 
     cam = room_cameras(n=1, width=4, height=2)[0]
     alpha = np.array([[1.0, 0.5, 0.2, 0.0], [1.0, 1.0, 1.0, 1.0]], dtype=np.float32)

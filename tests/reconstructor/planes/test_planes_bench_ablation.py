@@ -9,7 +9,7 @@ from g4splat_shared.enums import Method
 
 from g4splat.bench.ablation import format_table, parse_methods, plane_count
 from g4splat.cli import main
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 
 
 def test_parse_methods():

@@ -5,14 +5,8 @@ from __future__ import annotations
 import numpy as np
 from g4splat_shared.camera import Camera, look_at
 
-from g4splat.planes.plane_depth import (
-    DepthSource,
-    camera_rays,
-    fit_scale_shift,
-    plane_aware_depth,
-    plane_normals_camera,
-    ray_plane_depth,
-)
+from g4splat.geometry.planes import camera_rays, plane_normals_camera, ray_plane_depth
+from g4splat.planes.plane_depth import DepthSource, fit_scale_shift, plane_aware_depth
 from g4splat.planes.ransac_fit import Plane
 
 # Off-centre principal point and non-square pixels, so a centred-K shortcut would fail.

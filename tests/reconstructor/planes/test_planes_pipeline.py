@@ -10,7 +10,7 @@ import pytest
 from g4splat_shared.enums import StageStatus
 
 from g4splat.cli import main
-from g4splat.pipeline.manifest import Manifest
+from g4splat.job.manifest import Manifest
 from g4splat.planes.files import load_plane_depths
 from g4splat.planes.plane_depth import DepthSource
 

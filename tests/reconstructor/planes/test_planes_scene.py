@@ -7,14 +7,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from fixtures import box_room
+from g4splat_shared.scene_io.ply import read_vertex_ply
 
-from g4splat.export.ply import read_vertex_ply
+from fixtures import box_room
 from g4splat.planes import export
 from g4splat.planes.config import PlanesConfig
 from g4splat.planes.plane_depth import DepthSource
-from g4splat.planes.scene_planes import PlaneView, detect_planes, fit_scene_planes, support_area, view_plane_depth
 from g4splat.planes.ransac_fit import Plane
+from g4splat.planes.scene_planes import PlaneView, detect_planes, fit_scene_planes, support_area, view_plane_depth
 from g4splat.planes.segmentation import make_segmenter
 
 W, H = 160, 120
@@ -162,7 +162,7 @@ def test_interpolated_depth_never_feeds_a_fit():
 
 
 def test_unit_scale_comes_from_the_poses_stage_scene_frame(tmp_path):
-    from g4splat.planes.stage import scene_unit_scale
+    from g4splat.planes.publish import scene_unit_scale
     from g4splat.poses.up_and_scale import ScaleSource, SceneFrame, UpSource
 
     views, _ = box_views()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.planes.config import PlanesConfig, SamConfig, SegmentationBackend, SuperpixelConfig
 from g4splat.planes.segmentation import (
     SamSegmenter,

@@ -6,10 +6,11 @@ import numpy as np
 import torch
 from g4splat_shared.camera import Camera, intrinsics_from_fov
 
+from g4splat.job.layout import planes_published
+from g4splat.planes.files import ViewPlaneDepth, load_plane_depths, save_index, save_view
 from g4splat.planes.plane_depth import DepthSource
-from g4splat.planes.files import ViewPlaneDepth, load_plane_depths, planes_published, save_index, save_view
 from g4splat.planes.supervision import with_plane_supervision
-from g4splat.train.views import TrainView
+from g4splat.render.views import TrainView
 
 
 def published_view(name: str, h: int = 48, w: int = 64) -> ViewPlaneDepth:

@@ -5,13 +5,13 @@ import shutil
 
 import numpy as np
 import pytest
-from fixtures import box_room
 from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 from g4splat_shared.enums import Method, Preset
 
+from fixtures import box_room
 from g4splat.config import resolve_config
-from g4splat.errors import UserError
-from g4splat.pipeline.context import JobContext
+from g4splat.core.errors import UserError
+from g4splat.job.context import JobContext
 from g4splat.poses.stage import PosesStage
 from g4splat.poses.views import PosedView, PosedViews, downscaled, evenly_spaced, spread_views
 

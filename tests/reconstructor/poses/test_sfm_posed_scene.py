@@ -7,17 +7,17 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from fixtures import box_room
 from g4splat_shared.camera import Distortion
 from g4splat_shared.enums import Method, Preset
 from g4splat_shared.scene_io import ColmapModel, SparsePoints, Split, load_scene, read_colmap_model
 from g4splat_shared.scene_io.undistort import distort_normalized
 from PIL import Image
 
+from fixtures import box_room
 from g4splat.config import resolve_config
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.ingest.stage import IngestStage
-from g4splat.pipeline.context import JobContext
+from g4splat.job.context import JobContext
 from g4splat.poses.posed_scene import POSED_SCENE_DIR, posed_scene_dir, write_sfm_scene
 from g4splat.poses.sfm import MatchingMode, SfmResult
 from g4splat.poses.stage import PosesStage

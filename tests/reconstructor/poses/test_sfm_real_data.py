@@ -12,7 +12,7 @@ from g4splat_shared.scene_io import load_scene
 
 from g4splat.config import resolve_config
 from g4splat.ingest.stage import IngestStage
-from g4splat.pipeline.context import JobContext
+from g4splat.job.context import JobContext
 from g4splat.poses.alignment import pose_errors
 from g4splat.poses.posed_scene import posed_scene_dir
 from g4splat.poses.stage import PosesStage

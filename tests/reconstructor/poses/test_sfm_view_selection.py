@@ -5,7 +5,7 @@ import pytest
 from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 from g4splat_shared.scene_io import SparsePoints, Split
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.poses.view_selection import points_seen_by, training_split
 
 

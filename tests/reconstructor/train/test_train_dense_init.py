@@ -4,8 +4,8 @@ import numpy as np
 import torch
 from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 
+from g4splat.render.views import TrainView
 from g4splat.train.dense_init import supervision_points
-from g4splat.train.views import TrainView
 
 W, H = 40, 30
 

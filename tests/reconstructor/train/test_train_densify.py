@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from g4splat.render.surfel_model import SurfelModel
 from g4splat.train.config import TrainConfig
 from g4splat.train.densify import (
     DensificationStats,
@@ -17,7 +18,6 @@ from g4splat.train.densify import (
     split_children,
 )
 from g4splat.train.optim import SurfelOptimizer, exponential_lr, scene_extent
-from g4splat.train.surfel_model import SurfelModel
 
 EXTENT = 2.0
 

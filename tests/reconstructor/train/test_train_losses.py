@@ -5,6 +5,7 @@ import math
 import pytest
 import torch
 
+from g4splat.geometry.depth import face_camera, mean_curvature, normals_from_depth, pixel_rays, unproject_depth
 from g4splat.train.config import DepthLossKind
 from g4splat.train.losses import (
     anisotropy_loss,
@@ -14,16 +15,11 @@ from g4splat.train.losses import (
     depth_loss,
     depth_normal_consistency_loss,
     depth_order_loss,
-    face_camera,
-    mean_curvature,
     normal_prior_loss,
-    normals_from_depth,
-    pixel_rays,
     rgb_loss,
     step_schedule,
     structure_factor,
     supervision_valid,
-    unproject_depth,
 )
 from g4splat.train.ssim import gaussian_blur, gaussian_window, ssim, ssim_map
 

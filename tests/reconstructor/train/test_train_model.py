@@ -5,15 +5,15 @@ import pytest
 import torch
 from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 
-from g4splat.train.checkpoint import load_checkpoint, save_checkpoint
-from g4splat.train.init_from_points import estimate_normals, neighbour_scales, surfels_from_points
-from g4splat.train.surfel_model import (
+from g4splat.render.checkpoint import load_checkpoint, save_checkpoint
+from g4splat.render.surfel_model import (
     SurfelModel,
     quaternion_from_z_to,
     quaternion_to_matrix,
     rgb_to_sh_dc,
     sh_dc_to_rgb,
 )
+from g4splat.train.init_from_points import estimate_normals, neighbour_scales, surfels_from_points
 
 
 def random_model(n: int, seed: int = 0) -> SurfelModel:

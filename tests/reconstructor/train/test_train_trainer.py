@@ -7,11 +7,11 @@ from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 
 from g4splat.config import resolve_config
 from g4splat.render import RasterBackend, RasterConfig, rasterize_surfels
+from g4splat.render.surfel_model import SurfelModel
+from g4splat.render.views import TrainView
 from g4splat.train.config import TrainConfig
 from g4splat.train.init_from_points import surfels_from_points
-from g4splat.train.surfel_model import SurfelModel
 from g4splat.train.trainer import compute_losses, prepare_supervision, train_surfels
-from g4splat.train.views import TrainView
 
 W, H = 24, 18
 TORCH = RasterConfig(backend=RasterBackend.TORCH)

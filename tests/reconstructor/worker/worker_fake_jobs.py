@@ -14,9 +14,9 @@ from g4splat_shared.enums import Method, Preset
 from g4splat_shared.jobs import InputKind, JobInput, JobRecord, new_job_id
 
 from g4splat.config import PipelineConfig
-from g4splat.errors import UserError
-from g4splat.pipeline.context import JobContext
-from g4splat.pipeline.runner import run_stages
+from g4splat.core.errors import UserError
+from g4splat.job.context import JobContext
+from g4splat.job.runner import run_stages
 
 
 def create_job(store: JobStore, **fields) -> JobRecord:

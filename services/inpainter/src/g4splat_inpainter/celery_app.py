@@ -13,6 +13,7 @@ from celery import Celery
 from celery.signals import worker_process_init
 from g4splat_shared.enums import InpainterBackend
 from g4splat_shared.inpaint_protocol import INPAINT_TASK, inpaint_queue
+from g4splat_shared.queues import celery_delivery_settings
 
 from g4splat_inpainter.backends import BackendUnavailable
 from g4splat_inpainter.handler import BackendPool, handle_request
@@ -26,16 +27,7 @@ _pool: BackendPool | None = None
 def make_inpaint_celery(settings: InpainterSettings) -> Celery:
     """The app serving `settings.inpaint_backends`, with the task `g4splat.inpaint` registered."""
     app = Celery("g4splat_inpainter", broker=settings.redis_url, set_as_current=False)
-    app.conf.update(
-        task_acks_late=True,
-        task_reject_on_worker_lost=True,
-        worker_prefetch_multiplier=1,
-        task_ignore_result=True,
-        task_serializer="json",
-        accept_content=["json"],
-        broker_transport_options={"visibility_timeout": settings.visibility_timeout_s},
-        broker_connection_retry_on_startup=True,
-    )
+    app.conf.update(celery_delivery_settings(settings.visibility_timeout_s))
 
     @app.task(name=INPAINT_TASK)
     def inpaint(request_ref: str) -> str:

@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 
 from g4splat import __version__, commands
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 
 
 def build_parser() -> argparse.ArgumentParser:

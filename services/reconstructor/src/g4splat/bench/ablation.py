@@ -20,7 +20,7 @@ from g4splat_shared.enums import InpainterBackend, Method, Preset
 
 from g4splat.bench._output import emit
 from g4splat.bench.recon import DEFAULT_SCENES, ensure_scene, mean_of, parse_scenes, scene_result
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 
 DEFAULT_METHODS = "matcha,gp,pm,pm_gp,g4splat"
 """The paper's five ablation rows (Table 3): none, GP, PM, PM + GP, PM + GP + PP."""
@@ -117,9 +117,11 @@ def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from g4splat.pipeline.cli_progress import TqdmProgress
-    from g4splat.pipeline.methods import INPAINTING_METHODS, stages_for
-    from g4splat.pipeline.reconstruct import run_reconstruction
+    from g4splat.core.settings import Settings
+    from g4splat.inpaint.client import in_process_client
+    from g4splat.job.progress_bar import TqdmProgress
+    from g4splat.methods.reconstruct import run_reconstruction
+    from g4splat.methods.registry import INPAINTING_METHODS, stages_for
 
     methods = parse_methods(args.methods)
     scenes = parse_scenes(args.scenes)
@@ -127,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
         stages_for(method)  # refuse a method that is not available before running anything
     preset = Preset(args.preset)
     inpainter = InpainterBackend(args.inpainter)
+    weights_dir = Settings().configured_weights_dir()
+    inpaint_client = in_process_client(weights_dir)
     by_method: dict[str, Any] = {}
     for method in methods:
         results = []
@@ -149,6 +153,8 @@ def run(args: argparse.Namespace) -> int:
                 views=args.views,
                 inpainter=inpainter if method in INPAINTING_METHODS else None,
                 progress=TqdmProgress(),
+                inpaint_client=inpaint_client,
+                weights_dir=weights_dir,
             )
             result = {"scene": label, "out": str(out), "scene_seconds": scene_seconds, **scene_result(out, manifest)}
             result["planes"] = plane_count(out)

@@ -21,8 +21,8 @@ import numpy as np
 
 from g4splat.bench._output import emit
 from g4splat.bench.recon import DEFAULT_SCENES, ensure_scene, parse_scenes
+from g4splat.core.errors import UserError
 from g4splat.depth_init.config import DepthBackendKind
-from g4splat.errors import UserError
 
 DEFAULT_BACKENDS = "mvs,depth_anything_v2"
 
@@ -154,13 +154,19 @@ def run_front_end(scene: Path, out: Path, backend: DepthBackendKind, args: argpa
     """Run the pm stages up to planes; returns the manifest."""
     from g4splat_shared.enums import Method, Preset
 
-    from g4splat.pipeline.cli_progress import TqdmProgress
-    from g4splat.pipeline.context import JobContext
-    from g4splat.pipeline.methods import stages_for
-    from g4splat.pipeline.reconstruct import job_config
-    from g4splat.pipeline.runner import run_stages
+    from g4splat.core.settings import Settings
+    from g4splat.job.context import JobContext
+    from g4splat.job.progress_bar import TqdmProgress
+    from g4splat.job.runner import run_stages
+    from g4splat.methods.reconstruct import job_config
+    from g4splat.methods.registry import stages_for
 
-    config = job_config(Preset(args.preset), views=args.views, overrides={"depth_init": {"backend": backend.value}})
+    config = job_config(
+        Preset(args.preset),
+        views=args.views,
+        overrides={"depth_init": {"backend": backend.value}},
+        weights_dir=Settings().configured_weights_dir(),
+    )
     stages = stages_for(Method.PM)
     names = [s.name for s in stages]
     ctx = JobContext(
@@ -179,15 +185,16 @@ def backend_absent(backend: DepthBackendKind, preset: str) -> str | None:
     """Why `backend` cannot run here, or None when it can."""
     from g4splat_shared.enums import Preset
 
+    from g4splat.core.settings import Settings
     from g4splat.depth_init.depth_anything import WEIGHTS_SUBDIR, weights_folder
-    from g4splat.depth_init.select import WEIGHTS_ENV, configured_weights_dir
-    from g4splat.pipeline.reconstruct import job_config
+    from g4splat.depth_init.select import configured_weights_dir
+    from g4splat.methods.reconstruct import job_config
 
     if backend is not DepthBackendKind.DEPTH_ANYTHING_V2:
         return None
-    weights = configured_weights_dir(job_config(Preset(preset)).depth_init)
+    weights = configured_weights_dir(job_config(Preset(preset), weights_dir=Settings().configured_weights_dir()).depth_init)
     if weights_folder(weights) is None:
-        return f"no weights at {weights / WEIGHTS_SUBDIR if weights else '$' + WEIGHTS_ENV + '/' + WEIGHTS_SUBDIR}"
+        return f"no weights at {weights / WEIGHTS_SUBDIR if weights else '$G4SPLAT_WEIGHTS_DIR/' + WEIGHTS_SUBDIR}"
     return None
 
 

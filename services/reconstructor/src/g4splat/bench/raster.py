@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from g4splat.bench._output import emit
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 
 _WORKER_FLAG = "--worker-case"
 

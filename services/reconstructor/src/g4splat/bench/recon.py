@@ -18,7 +18,7 @@ from typing import Any
 from g4splat_shared.enums import Method, Preset
 
 from g4splat.bench._output import emit
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 
 DEFAULT_SCENES = "living:1,office:2,bedroom:3"
 MESH_KEYS = ("chamfer_cm", "accuracy_cm", "completeness_cm", "fscore_pct", "normal_consistency")
@@ -98,11 +98,15 @@ def mean_of(results: list[dict[str, Any]]) -> dict[str, float | None]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from g4splat.pipeline.cli_progress import TqdmProgress
-    from g4splat.pipeline.reconstruct import run_reconstruction
+    from g4splat.core.settings import Settings
+    from g4splat.inpaint.client import in_process_client
+    from g4splat.job.progress_bar import TqdmProgress
+    from g4splat.methods.reconstruct import run_reconstruction
 
     scenes = parse_scenes(args.scenes)
     method, preset = Method(args.method), Preset(args.preset)
+    weights_dir = Settings().configured_weights_dir()
+    inpaint_client = in_process_client(weights_dir)
     results = []
     for kind, seed in scenes:
         label = f"{kind}:{seed}"
@@ -120,6 +124,8 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             views=args.views,
             progress=TqdmProgress(),
+            inpaint_client=inpaint_client,
+            weights_dir=weights_dir,
         )
         results.append(
             {"scene": label, "out": str(out), "scene_seconds": scene_seconds, **scene_result(out, manifest)}

@@ -32,8 +32,8 @@ from g4splat.charts.losses import (
     sparse_fit_loss,
 )
 from g4splat.charts.model import ChartDeformation
-from g4splat.depth_init.projection import camera_tensors
-from g4splat.train.losses import mean_curvature, normals_from_depth, unproject_depth
+from g4splat.geometry.depth import mean_curvature, normals_from_depth, unproject_depth
+from g4splat.geometry.projection import camera_tensors
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,8 @@ import numpy as np
 from g4splat_shared.atomic import atomic_write_json, atomic_write_with
 from g4splat_shared.camera import Camera
 
-CHARTS_DIR = Path("work") / "charts"
+from g4splat.job.layout import CHARTS_DIR
+
 INDEX_FILE = "charts.json"
 _LAYERS = {
     "depth": np.float32,

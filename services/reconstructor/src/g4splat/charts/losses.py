@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from g4splat.depth_init.projection import backproject, inside_image, project, sample_map
-from g4splat.train.losses import mean_curvature, normals_from_depth, unproject_depth
+from g4splat.geometry.depth import mean_curvature, normals_from_depth, unproject_depth
+from g4splat.geometry.projection import backproject, inside_image, project, sample_map
 
 
 @dataclass(frozen=True)

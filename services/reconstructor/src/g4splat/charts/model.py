@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from g4splat.depth_init.projection import pixel_grid, to_grid
+from g4splat.geometry.projection import pixel_grid, to_grid
 
 
 @dataclass(frozen=True)

@@ -16,12 +16,12 @@ from g4splat_shared.atomic import atomic_write_json
 from g4splat.charts.align_charts import align_charts
 from g4splat.charts.chart_set import CHARTS_DIR, Chart, ChartSet
 from g4splat.charts.visibility import visibility_counts
+from g4splat.core.errors import UserError
 from g4splat.depth_init.align import points_in_view
 from g4splat.depth_init.files import InitialDepths
-from g4splat.depth_init.projection import camera_tensors
 from g4splat.depth_init.resample import longer_side_size, resample_depth
-from g4splat.errors import UserError
-from g4splat.pipeline.context import JobContext
+from g4splat.geometry.projection import camera_tensors
+from g4splat.job.context import JobContext
 from g4splat.poses.points_file import read_points
 from g4splat.poses.views import PosedViews
 

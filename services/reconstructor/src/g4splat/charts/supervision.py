@@ -19,7 +19,7 @@ from torch import Tensor
 
 from g4splat.charts.chart_set import Chart, ChartSet
 from g4splat.depth_init.resample import resample_depth
-from g4splat.train.views import TrainView
+from g4splat.render.views import TrainView
 
 
 def chart_maps_at(chart: Chart, width: int, height: int) -> tuple[Tensor, Tensor, Tensor]:

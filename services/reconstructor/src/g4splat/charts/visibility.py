@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from g4splat.depth_init.projection import backproject, inside_image, project, sample_map
+from g4splat.geometry.projection import backproject, inside_image, project, sample_map
 
 
 def visibility_counts(

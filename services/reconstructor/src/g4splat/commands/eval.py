@@ -3,18 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 from typing import Any
 
 from g4splat_shared.enums import Preset
 
 from g4splat.config import resolve_config
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.eval.config import EvalConfig, MeshProtocol
 
 METRICS_FILE = "metrics.json"
-WEIGHTS_ENV = "G4SPLAT_WEIGHTS_DIR"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -44,7 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--weights-dir",
         type=Path,
-        help=f"weights folder holding lpips_vgg/ (default ${WEIGHTS_ENV})",
+        help="weights folder holding lpips_vgg/ (default $G4SPLAT_WEIGHTS_DIR)",
     )
     parser.set_defaults(func=run)
 
@@ -58,7 +56,9 @@ def eval_config(args: argparse.Namespace) -> EvalConfig:
         if args.samples <= 0:
             raise UserError(f"--samples must be positive, got {args.samples}")
         overrides["samples"] = args.samples
-    weights = args.weights_dir or os.environ.get(WEIGHTS_ENV) or None
+    from g4splat.core.settings import Settings
+
+    weights = args.weights_dir or Settings().configured_weights_dir()
     if weights is not None:
         overrides["weights_dir"] = str(weights)
     return resolve_config(args.preset, {"eval": overrides}).eval

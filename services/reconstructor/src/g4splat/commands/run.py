@@ -1,5 +1,5 @@
 """`g4splat run --input SCENE --out OUT ...`: reconstruct a scene (a thin CLI around
-`g4splat.pipeline.reconstruct.run_reconstruction`)."""
+`g4splat.methods.reconstruct.run_reconstruction`)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from typing import Any
 
 from g4splat_shared.enums import InpainterBackend, Method, Preset
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.render import RasterBackend
 
 OUTPUTS = (
@@ -29,7 +29,7 @@ OUTPUTS = (
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from g4splat.pipeline.methods import available_methods, default_method
+    from g4splat.methods.registry import available_methods, default_method
 
     methods = ", ".join(m.value for m in available_methods())
     parser = subparsers.add_parser(
@@ -97,14 +97,16 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from g4splat.pipeline.cli_progress import TqdmProgress
-    from g4splat.pipeline.context import SilentProgress
-    from g4splat.pipeline.reconstruct import default_device, run_reconstruction
+    from g4splat.core.settings import Settings
+    from g4splat.job.context import SilentProgress
+    from g4splat.job.progress_bar import TqdmProgress
+    from g4splat.methods.reconstruct import default_device, run_reconstruction
+    from g4splat.methods.registry import INPAINTING_METHODS
 
     try:
         method = Method(args.method)
     except ValueError:
-        from g4splat.pipeline.methods import available_methods
+        from g4splat.methods.registry import available_methods
 
         names = ", ".join(m.value for m in available_methods())
         raise UserError(f"unknown method {args.method!r}; available: {names}", code="unknown_method") from None
@@ -117,6 +119,12 @@ def run(args: argparse.Namespace) -> int:
         if args.backend == RasterBackend.GSPLAT.value and default_device() != "cuda":
             raise UserError("--backend gsplat needs a CUDA GPU; use cpu or torch", code="no_gpu")
         overrides.setdefault("raster", {})["backend"] = args.backend
+    weights_dir = Settings().configured_weights_dir()
+    inpaint_client = None
+    if method in INPAINTING_METHODS:
+        from g4splat.inpaint.client import in_process_client
+
+        inpaint_client = in_process_client(weights_dir)
     manifest = run_reconstruction(
         args.input,
         args.out,
@@ -127,6 +135,8 @@ def run(args: argparse.Namespace) -> int:
         inpainter=InpainterBackend(args.inpainter) if args.inpainter else None,
         progress=SilentProgress() if args.quiet else TqdmProgress(),
         overrides=overrides,
+        inpaint_client=inpaint_client,
+        weights_dir=weights_dir,
     )
     out: Path = args.out
     seconds = sum(s.seconds or 0.0 for s in manifest.stages)

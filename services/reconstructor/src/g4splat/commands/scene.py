@@ -9,7 +9,7 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.synth.config import RoomKind, SynthConfig
 
 

@@ -6,8 +6,8 @@ import argparse
 
 from pydantic import ValidationError
 
+from g4splat.core.errors import UserError
 from g4splat.core.settings import Settings
-from g4splat.errors import UserError
 
 
 def _settings(host: str | None, port: int | None) -> Settings:

@@ -1,4 +1,5 @@
-"""`g4splat worker reconstruct|inpaint`: run a Celery worker of the service."""
+"""`g4splat worker reconstruct|inpaint`: run a Celery worker of the service (the inpaint worker is
+the inpainter package's own, `g4splat-inpainter worker`)."""
 
 from __future__ import annotations
 
@@ -6,9 +7,10 @@ import argparse
 from collections.abc import Callable
 from typing import TypeVar
 
-from g4splat_shared.enums import InpainterBackend
+from g4splat_shared.queues import celery_worker_argv
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
+from g4splat_inpainter.cli import add_worker_options
 
 T = TypeVar("T")
 
@@ -27,14 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     rec.set_defaults(func=_run_reconstruct)
 
-    inp = roles.add_parser("inpaint", help="answer inpaint requests on queues inpaint.<backend>")
-    inp.add_argument(
-        "--backend",
-        action="append",
-        choices=[b.value for b in InpainterBackend],
-        help="a backend to serve (repeatable); default: $G4SPLAT_INPAINT_BACKENDS or opencv",
-    )
-    _common(inp, default_concurrency=1)
+    inp = roles.add_parser("inpaint", help="answer inpaint requests on queues inpaint.<backend> (as g4splat-inpainter)")
+    add_worker_options(inp)
     inp.set_defaults(func=_run_inpaint)
 
 
@@ -48,26 +44,6 @@ def _common(parser: argparse.ArgumentParser, default_concurrency: int) -> None:
     )
     parser.add_argument("--concurrency", type=int, default=default_concurrency, help="child processes (prefork)")
     parser.add_argument("--loglevel", default="INFO")
-
-
-def _celery_argv(queues: list[str], name: str, args: argparse.Namespace) -> list[str]:
-    if args.concurrency < 1:
-        raise UserError(f"--concurrency must be at least 1, got {args.concurrency}", code="bad_concurrency")
-    return [
-        "worker",
-        "--queues",
-        ",".join(queues),
-        "--hostname",
-        f"{name}@%h",
-        "--pool",
-        args.pool,
-        "--concurrency",
-        str(args.concurrency),
-        "--loglevel",
-        args.loglevel,
-        "--without-gossip",
-        "--without-mingle",
-    ]
 
 
 def _settings(load: Callable[[], T]) -> T:
@@ -107,23 +83,20 @@ def _run_reconstruct(args: argparse.Namespace) -> int:
     # Started once the pool is up, in the main process only: prefork children must not inherit it.
     worker_ready.connect(lambda **_: reconciler.start(), weak=False)
     worker_shutdown.connect(lambda **_: reconciler.stop(), weak=False)
-    app.worker_main(_celery_argv([RECONSTRUCT_QUEUE], "reconstruct", args))
+    try:
+        argv = celery_worker_argv(
+            [RECONSTRUCT_QUEUE], "reconstruct", pool=args.pool, concurrency=args.concurrency, loglevel=args.loglevel
+        )
+    except ValueError as exc:
+        raise UserError(str(exc), code="bad_concurrency") from exc
+    app.worker_main(argv)
     return 0
 
 
 def _run_inpaint(args: argparse.Namespace) -> int:
-    try:
-        from g4splat_inpainter.celery_app import make_inpaint_celery, queues_for
-        from g4splat_inpainter.settings import InpainterSettings
-    except ImportError as exc:
-        raise UserError(
-            "the inpaint worker needs the inpainter package: pip install -e services/inpainter",
-            code="missing_package",
-        ) from exc
+    from g4splat_inpainter.cli import WorkerSetupError, run_worker
 
-    settings = _settings(InpainterSettings)
-    if args.backend:
-        settings = settings.model_copy(update={"inpaint_backends": [InpainterBackend(b) for b in args.backend]})
-    app = make_inpaint_celery(settings)
-    app.worker_main(_celery_argv(queues_for(settings.inpaint_backends), "inpaint", args))
-    return 0
+    try:
+        return run_worker(args)
+    except WorkerSetupError as exc:
+        raise UserError(str(exc), code=exc.code) from exc

@@ -1,1 +1,1 @@
-"""Process-wide service plumbing: settings."""
+"""Process-wide plumbing every layer may use: settings, CPU threads, user-facing errors."""

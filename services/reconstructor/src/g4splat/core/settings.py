@@ -114,6 +114,12 @@ class Settings(BaseSettings):
         description="CPU threads per job of a reconstruct worker (its --threads wins); unset: usable cores // "
         "concurrency.",
     )
+    def configured_weights_dir(self) -> Path | None:
+        """`weights_dir` when the operator set it (`G4SPLAT_WEIGHTS_DIR`, or an argument), else
+        None: the stages then run their weight-free methods and say so. The one place the
+        weights folder of a job comes from (`g4splat run`, the workers, `g4splat eval`)."""
+        return self.weights_dir if "weights_dir" in self.model_fields_set else None
+
     reconcile_interval_s: float = Field(
         30.0, gt=0, description="How often the reconciler re-enqueues queued jobs and fails abandoned ones, seconds."
     )

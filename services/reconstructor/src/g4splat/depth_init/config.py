@@ -185,7 +185,7 @@ class DepthInitConfig(BaseModel):
     weights_dir: Path | None = Field(
         None,
         description="Folder of model weights; Depth Anything V2 reads <weights_dir>/depth_anything_v2/ "
-        "(a Hugging Face save_pretrained folder). Falls back to $G4SPLAT_WEIGHTS_DIR.",
+        "(a Hugging Face save_pretrained folder). A job fills it from the service settings ($G4SPLAT_WEIGHTS_DIR) when unset.",
     )
     depth_anything: DepthAnythingSettings = Field(default_factory=DepthAnythingSettings)
     mvs: MvsConfig = Field(default_factory=MvsConfig)

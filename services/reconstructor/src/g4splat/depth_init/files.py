@@ -19,8 +19,8 @@ from g4splat_shared.atomic import atomic_write_json, atomic_write_with
 
 from g4splat.depth_init.align import AlignedDepth, ScaleShift
 from g4splat.depth_init.backend import DepthEstimate, DepthKind
+from g4splat.job.layout import DEPTH_INIT_DIR
 
-DEPTH_INIT_DIR = Path("work") / "depth_init"
 INDEX_FILE = "depth_init.json"
 
 

@@ -22,7 +22,8 @@ from torch import Tensor
 
 from g4splat.depth_init.backend import DepthEstimate, DepthKind, DepthView, Progress, no_progress
 from g4splat.depth_init.config import MvsConfig
-from g4splat.depth_init.projection import (
+from g4splat.depth_init.resample import longer_side_size, resample_depth
+from g4splat.geometry.projection import (
     backproject,
     camera_tensors,
     inside_image,
@@ -31,7 +32,6 @@ from g4splat.depth_init.projection import (
     sample_map,
     to_grid,
 )
-from g4splat.depth_init.resample import longer_side_size, resample_depth
 
 _EPS = 1e-8
 _UNSEEN = -2.0

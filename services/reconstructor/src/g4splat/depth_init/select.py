@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 from g4splat.depth_init.backend import DepthBackend
 from g4splat.depth_init.config import DepthBackendKind, DepthInitConfig
 from g4splat.depth_init.depth_anything import WEIGHTS_SUBDIR, weights_folder
-
-WEIGHTS_ENV = "G4SPLAT_WEIGHTS_DIR"
 
 
 class BackendUnavailable(Exception):
@@ -26,11 +23,8 @@ class ResolvedBackend:
 
 
 def configured_weights_dir(config: DepthInitConfig) -> Path | None:
-    """`config.weights_dir`, else $G4SPLAT_WEIGHTS_DIR, else None."""
-    if config.weights_dir is not None:
-        return Path(config.weights_dir)
-    env = os.environ.get(WEIGHTS_ENV)
-    return Path(env) if env else None
+    """`config.weights_dir` (the job fills it from `Settings.weights_dir`), else None."""
+    return Path(config.weights_dir) if config.weights_dir is not None else None
 
 
 def create_backend(kind: DepthBackendKind, config: DepthInitConfig, device: str = "cpu") -> DepthBackend:
@@ -50,7 +44,7 @@ def create_backend(kind: DepthBackendKind, config: DepthInitConfig, device: str 
         if folder is None:
             where = f"{weights / WEIGHTS_SUBDIR}" if weights is not None else f"<weights_dir>/{WEIGHTS_SUBDIR}"
             raise BackendUnavailable(
-                f"Depth Anything V2 weights not found at {where} (set depth_init.weights_dir or ${WEIGHTS_ENV})"
+                f"Depth Anything V2 weights not found at {where} (set depth_init.weights_dir or $G4SPLAT_WEIGHTS_DIR)"
             )
         from g4splat.depth_init.depth_anything import DepthAnythingV2Backend
 

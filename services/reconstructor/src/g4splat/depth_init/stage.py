@@ -11,12 +11,12 @@ from typing import Any
 
 from g4splat_shared.scene_io import read_rgb
 
+from g4splat.core.errors import UserError
 from g4splat.depth_init.align import align_estimate, depth_range, points_in_view
 from g4splat.depth_init.backend import DepthKind, DepthView
 from g4splat.depth_init.files import InitialDepth, InitialDepths
 from g4splat.depth_init.select import BackendUnavailable, resolve_backend
-from g4splat.errors import UserError
-from g4splat.pipeline.context import JobContext
+from g4splat.job.context import JobContext
 from g4splat.poses.points_file import read_points
 from g4splat.poses.views import PosedViews
 

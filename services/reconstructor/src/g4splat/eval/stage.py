@@ -14,12 +14,10 @@ from g4splat_shared.atomic import atomic_write_json
 from g4splat_shared.scene_io import Scene, read_rgb
 
 from g4splat.eval.evaluate import evaluate_output
-from g4splat.pipeline.context import JobContext
-from g4splat.poses.posed_scene import posed_scene_dir
-from g4splat.poses.stage import load_posed_scene
+from g4splat.job.context import JobContext
+from g4splat.job.layout import METRICS_FILE
+from g4splat.poses.posed_scene import load_posed_scene, posed_scene_dir
 from g4splat.poses.views import PosedView, PosedViews
-
-METRICS_FILE = "metrics.json"
 
 
 class JobGroundTruth:

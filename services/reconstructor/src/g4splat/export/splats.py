@@ -26,11 +26,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from g4splat_shared.camera import quaternion_to_rotation
-
-from g4splat.export.ply import read_vertex_ply, write_vertex_ply
+from g4splat_shared.scene_io.ply import read_vertex_ply, write_vertex_ply
 
 if TYPE_CHECKING:
-    from g4splat.train.surfel_model import SurfelModel
+    from g4splat.render.surfel_model import SurfelModel
 
 MAX_SH_REST = 15
 """Higher-order SH coefficients per channel in the files (degree 3: 16 - 1)."""
@@ -101,7 +100,7 @@ class SplatSet:
 
 
 def splats_from_model(model: SurfelModel) -> SplatSet:
-    """The raw parameters of a trained `g4splat.train.surfel_model.SurfelModel`."""
+    """The raw parameters of a trained `g4splat.render.surfel_model.SurfelModel`."""
 
     def array(name: str) -> np.ndarray:
         return getattr(model, name).detach().cpu().numpy()

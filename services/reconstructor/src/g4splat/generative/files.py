@@ -29,19 +29,10 @@ from g4splat_shared.atomic import atomic_write_json, atomic_write_with
 from g4splat_shared.camera import Camera
 from PIL import Image
 
+from g4splat.job.layout import LOOP_RECORD, finished_loops, loop_dir
+
 INPAINT_RECORD = "inpaint.json"
-LOOP_RECORD = "loop.json"
-CHECKPOINT = "surfels.pt"
 VIEWS = "views"
-
-
-def loop_dir(out_dir: Path, loop: int) -> Path:
-    return Path(out_dir) / "work" / f"loop{loop}"
-
-
-def loop_checkpoint(out_dir: Path, loop: int) -> Path:
-    """The surfels after loop `loop` (1-based)."""
-    return loop_dir(out_dir, loop) / CHECKPOINT
 
 
 def generated_name(loop: int, index: int) -> str:
@@ -161,16 +152,6 @@ def save_loop_record(out_dir: Path, loop: int, doc: dict[str, Any]) -> Path:
 def load_loop_record(out_dir: Path, loop: int) -> dict[str, Any] | None:
     path = loop_dir(out_dir, loop) / LOOP_RECORD
     return json.loads(path.read_text()) if path.exists() else None
-
-
-def finished_loops(out_dir: Path) -> list[int]:
-    """The loops, in order, that saved their surfels and record."""
-    found = []
-    for folder in (Path(out_dir) / "work").glob("loop*"):
-        suffix = folder.name.removeprefix("loop")
-        if suffix.isdigit() and (folder / CHECKPOINT).exists() and (folder / LOOP_RECORD).exists():
-            found.append(int(suffix))
-    return sorted(found)
 
 
 def generated_views(out_dir: Path) -> list[tuple[Camera, Path]]:

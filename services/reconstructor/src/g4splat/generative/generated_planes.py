@@ -16,8 +16,10 @@ from pathlib import Path
 import numpy as np
 from g4splat_shared.camera import Camera
 
-from g4splat.config import PipelineConfig
-from g4splat.planes.files import INDEX_FILE, PLANES_DIR, ViewPlaneDepth, membership_path, save_index
+from g4splat.job.layout import PLANES_DIR
+from g4splat.job.layout import PLANES_INDEX_FILE as INDEX_FILE
+from g4splat.planes.config import PlanesConfig
+from g4splat.planes.files import ViewPlaneDepth, membership_path, save_index
 from g4splat.planes.global_planes import SavedMembership
 from g4splat.planes.plane_masks import NO_PLANE, PlaneMasks, mean_normals
 from g4splat.planes.scene_planes import PlaneView, detect_planes, fit_scene_planes
@@ -86,7 +88,7 @@ def depth_curvature(depth: np.ndarray, normals: np.ndarray, camera: Camera) -> n
     0 where undefined."""
     import torch
 
-    from g4splat.train.losses import mean_curvature, unproject_depth
+    from g4splat.geometry.depth import mean_curvature, unproject_depth
 
     d = torch.from_numpy(np.asarray(depth, dtype=np.float64))
     n = torch.from_numpy(np.nan_to_num(np.asarray(normals, dtype=np.float64)))
@@ -117,8 +119,9 @@ def _saved_masks(out_dir: Path, view: PlaneView, published: set[str]) -> PlaneMa
 def planes_with_generated(
     out_dir: Path,
     generated: Sequence[PlaneView],
-    config: PipelineConfig,
+    planes_config: PlanesConfig,
     *,
+    device: str = "cpu",
     seed: int,
     progress: Callable[[float, str], None] | None = None,
 ) -> dict[str, ViewPlaneDepth]:
@@ -136,7 +139,7 @@ def planes_with_generated(
         out_dir: the job folder, after the planes stage.
         generated: every generated view so far, earlier loops' included (a plane is rebuilt
             from the members passed in, so views left out would leave it), at any resolution.
-        config: the pipeline config (planes, device).
+        planes_config: the planes stage's section; device: where SAM runs (when configured).
         seed: seeds the masks' k-means and the fits.
         progress: called with (fraction, message).
     Returns:
@@ -146,11 +149,10 @@ def planes_with_generated(
         FileNotFoundError: the planes stage has not run in `out_dir`.
         ValueError: a generated view's name is a training view's.
     """
+    from g4splat.planes.publish import load_plane_views, publish_plane_depth, write_exports
     from g4splat.planes.segmentation import make_segmenter
-    from g4splat.planes.stage import load_plane_views, publish_plane_depth, write_exports
 
     report = progress or (lambda fraction, message: None)
-    planes_config = config.planes
     index = _published_index(out_dir)
     previous = SavedMembership.load(membership_path(out_dir))
     training, curvature = load_plane_views(out_dir, planes_config.resolution)
@@ -165,7 +167,7 @@ def planes_with_generated(
         saved = _saved_masks(out_dir, view, published)
         if saved is None:
             report(0.3 * i / len(views), f"plane masks of {view.name}")
-            segmenter = segmenter or make_segmenter(planes_config, config.device)
+            segmenter = segmenter or make_segmenter(planes_config, device)
             saved = detect_planes(view, segmenter, planes_config, seed=seed)
         masks[view.name] = saved
     planes = fit_scene_planes(

@@ -33,18 +33,19 @@ from PIL import Image
 from g4splat.generative import files
 from g4splat.generative.config import CameraSource, GenerativeConfig, LoopTraining, MaskSource
 from g4splat.generative.files import InpaintRecord, SelectedView
-from g4splat.pipeline.context import JobContext
-from g4splat.planes.files import planes_published
+from g4splat.job import layout
+from g4splat.job.context import JobContext
+from g4splat.job.layout import TRAIN_CHECKPOINT_FILE, planes_published
 from g4splat.poses.views import PosedViews, downscaled
 
 if TYPE_CHECKING:
     from g4splat.generative.visibility_grid import VisibilityGrid
-    from g4splat.inpaint.client import InpaintOutput
-    from g4splat.mesh.surfel_render import SurfelRender
+    from g4splat.job.inpaint import InpaintOutput
     from g4splat.planes.files import ViewPlaneDepth
+    from g4splat.render.surfel_model import SurfelModel
+    from g4splat.render.surfels import SurfelRender
+    from g4splat.render.views import TrainView
     from g4splat.train.config import TrainConfig
-    from g4splat.train.surfel_model import SurfelModel
-    from g4splat.train.views import TrainView
 
 
 class DepthSourceKind(str, Enum):
@@ -125,13 +126,11 @@ def loop_train_config(train: TrainConfig, g: GenerativeConfig) -> TrainConfig:
 
 def surfels_before(out_dir: Path, loop: int) -> Path:
     """The checkpoint loop `loop` starts from: the previous loop's, else the train stage's."""
-    from g4splat.train.stage import CHECKPOINT_FILE
-
     for earlier in range(loop - 1, 0, -1):
-        path = files.loop_checkpoint(out_dir, earlier)
+        path = layout.loop_checkpoint(out_dir, earlier)
         if path.exists():
             return path
-    return Path(out_dir) / CHECKPOINT_FILE
+    return Path(out_dir) / TRAIN_CHECKPOINT_FILE
 
 
 class GenerativeLoopStage:
@@ -145,7 +144,7 @@ class GenerativeLoopStage:
 
     def run(self, ctx: JobContext) -> dict[str, Any]:
         from g4splat.generative.report import write_report
-        from g4splat.train.checkpoint import load_checkpoint
+        from g4splat.render.checkpoint import load_checkpoint
 
         k = self.index
         g = ctx.config.generative
@@ -236,8 +235,8 @@ class GenerativeLoopStage:
         return ReferenceViews(tuple(images), tuple(depths), tuple(cameras), tuple(sources))
 
     def _render(self, ctx: JobContext, model: SurfelModel, camera: Camera) -> SurfelRender:
-        from g4splat.mesh.surfel_render import render_surfels
-        from g4splat.train.trainer import resolve_raster
+        from g4splat.render.backend_choice import resolve_raster
+        from g4splat.render.surfels import render_surfels
 
         raster, notes = resolve_raster(ctx.config.raster)
         for text in notes:
@@ -270,7 +269,7 @@ class GenerativeLoopStage:
         grid = None
         if g.mask_source is MaskSource.VISIBILITY or plane_cams:
             grid = build_visibility_grid(depths, cameras, g, device=ctx.config.device)
-            grid.save(files.loop_dir(ctx.out_dir, k) / "visibility_grid.npz")
+            grid.save(layout.loop_dir(ctx.out_dir, k) / "visibility_grid.npz")
         seconds["grid"] = time.perf_counter() - clock
         ctx.report(0.05, "candidate cameras")
 
@@ -370,14 +369,19 @@ class GenerativeLoopStage:
     ) -> InpaintOutput:
         """One request for all `targets` (camera, render, seen), the training photos (at
         training resolution) as references."""
-        from g4splat.inpaint.client import InpaintTarget, InpaintView, current_inpaint_client
+        from g4splat.job.inpaint import InpaintTarget, InpaintView
 
+        if ctx.inpaint_client is None:
+            raise RuntimeError(
+                f"stage {self.name} inpaints, but the job has no inpaint client: the caller that builds the "
+                "JobContext passes one (g4splat.inpaint.client.in_process_client for this process)"
+            )
         downscale = ctx.config.train.downscale
         references = []
         for view in PosedViews.load(ctx.out_dir).train:
             camera = downscaled(view.camera, downscale)
             references.append(InpaintView(_resized(read_rgb(view.image_path), camera.width, camera.height), camera))
-        return current_inpaint_client().inpaint(
+        return ctx.inpaint_client.inpaint(
             ctx.inpainter,
             ctx.seed + self.index,
             [InpaintTarget(image=image, seen=seen, camera=camera) for camera, image, seen in targets],
@@ -401,7 +405,7 @@ class GenerativeLoopStage:
         seen = [files.read_mask(files.view_file(out, k, c.name, "mask.png")) for c in cameras]
         if any((mask & np.isfinite(depth)).any() for mask, depth in zip(seen, rendered)):
             estimates = estimate_generated_depth(
-                images, cameras, rendered, seen, ctx.config,
+                images, cameras, rendered, seen, ctx.config.depth_init, device=ctx.config.device,
                 reference_images=references.images, reference_cameras=references.cameras, note=ctx.note,
             )  # fmt: skip
         else:
@@ -440,7 +444,9 @@ class GenerativeLoopStage:
             generated_plane_view(v.camera.name, v.camera, v.image, v.depth, depth_normals(v.depth, v.camera))
             for v in views
         ]
-        planes = planes_with_generated(ctx.out_dir, plane_views, ctx.config, seed=ctx.seed + self.index)
+        planes = planes_with_generated(
+            ctx.out_dir, plane_views, ctx.config.planes, device=ctx.config.device, seed=ctx.seed + self.index
+        )
         ctx.note(f"loop {self.index}: {len(planes)} generated views joined the global planes")
         return planes
 
@@ -490,9 +496,9 @@ class GenerativeLoopStage:
         generated: Sequence[GeneratedView],
         supervision: dict[str, tuple[np.ndarray, np.ndarray]],
     ) -> dict[str, Any]:
-        from g4splat.mesh.surfel_render import torch_device
-        from g4splat.train.checkpoint import save_checkpoint
-        from g4splat.train.stage import initial_surfels, training_views
+        from g4splat.render.checkpoint import save_checkpoint
+        from g4splat.render.surfels import torch_device
+        from g4splat.train.initial import initial_surfels, training_views
         from g4splat.train.trainer import train_surfels
 
         g = ctx.config.generative
@@ -504,7 +510,7 @@ class GenerativeLoopStage:
             model = model.to(torch_device(ctx.config.raster.backend.value, ctx.config.device))
         if g.loop_iterations == 0:
             ctx.note(f"loop {k}: loop_iterations is 0; the surfels are kept as they were")
-            save_checkpoint(model, files.loop_checkpoint(ctx.out_dir, k), metadata={"iterations": 0, "loop": k})
+            save_checkpoint(model, layout.loop_checkpoint(ctx.out_dir, k), metadata={"iterations": 0, "loop": k})
             return {"mode": g.loop_training.value, "iterations": 0, "views": len(views), "surfels": model.num_surfels}
         config = loop_train_config(ctx.config.train, g)
         result = train_surfels(
@@ -520,9 +526,9 @@ class GenerativeLoopStage:
         for text in result.notes:
             ctx.note(text)
         metadata = {"iterations": result.iterations, "seed": ctx.seed + k, "extent": result.extent, "loop": k}
-        save_checkpoint(result.model, files.loop_checkpoint(ctx.out_dir, k), metadata=metadata)
+        save_checkpoint(result.model, layout.loop_checkpoint(ctx.out_dir, k), metadata=metadata)
         atomic_write_json(
-            files.loop_dir(ctx.out_dir, k) / "history.json",
+            layout.loop_dir(ctx.out_dir, k) / "history.json",
             [{"iteration": h.iteration, "surfels": h.num_surfels, **asdict(h.losses)} for h in result.history],
         )
         return {
@@ -541,7 +547,7 @@ class GenerativeLoopStage:
         import torch
 
         from g4splat.generative.new_view_depth import depth_normals
-        from g4splat.train.views import TrainView
+        from g4splat.render.views import TrainView
 
         name = view.camera.name
         depth, normals = supervision.get(name, (view.depth, None))

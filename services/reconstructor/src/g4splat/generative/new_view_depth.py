@@ -14,9 +14,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from g4splat_shared.camera import Camera
 
-from g4splat.config import PipelineConfig
 from g4splat.depth_init.backend import DepthView
-from g4splat.depth_init.config import MvsConfig
+from g4splat.depth_init.config import DepthInitConfig, MvsConfig
 
 MIN_ALIGNMENT_PIXELS = 100
 """Fewer seen pixels with both depths than this: the alignment is not trusted (None)."""
@@ -119,7 +118,7 @@ def depth_normals(depth: np.ndarray, camera: Camera) -> np.ndarray:
     """Camera-frame unit normals of a z-depth map by central differences.
 
     The cross product of the unprojected points' horizontal and vertical central differences
-    (`g4splat.train.losses.normals_from_depth`, the 2DGS `depth_to_normal`), flipped to face
+    (`g4splat.geometry.depth.normals_from_depth`, the 2DGS `depth_to_normal`), flipped to face
     the camera.
 
     Args:
@@ -131,7 +130,7 @@ def depth_normals(depth: np.ndarray, camera: Camera) -> np.ndarray:
     """
     import torch
 
-    from g4splat.train.losses import normals_from_depth
+    from g4splat.geometry.depth import normals_from_depth
 
     if depth.shape != (camera.height, camera.width):
         raise ValueError(f"depth must be [{camera.height}, {camera.width}], got {list(depth.shape)}")
@@ -180,8 +179,8 @@ def sweep_references(views: Sequence[DepthView], references: int, config: MvsCon
     import torch
 
     from g4splat.depth_init.mvs import grayscale, inverse_depth_planes, plane_sweep, resize_gray, select_sources
-    from g4splat.depth_init.projection import camera_tensors
     from g4splat.depth_init.resample import longer_side_size, resample_depth
+    from g4splat.geometry.projection import camera_tensors
 
     ranges = [v.depth_range for v in views if v.depth_range is not None]
     if not ranges:
@@ -219,15 +218,16 @@ def estimate_generated_depth(
     cameras: Sequence[Camera],
     rendered_depths: Sequence[np.ndarray],
     seen: Sequence[np.ndarray],
-    config: PipelineConfig,
+    depth_init: DepthInitConfig,
     *,
+    device: str = "cpu",
     reference_images: Sequence[np.ndarray] = (),
     reference_cameras: Sequence[Camera] = (),
     note: Callable[[str], None] | None = None,
 ) -> list[np.ndarray | None]:
     """A depth estimate per generated view, to be aligned by `completed_depth`.
 
-    The backend is the depth_init stage's (`resolve_backend(config.depth_init)`): Depth Anything
+    The backend is the depth_init stage's (`resolve_backend(depth_init)`): Depth Anything
     V2 per view when its weights are configured (its disparity returned as 1 / disparity, depth
     up to the affine disparity map the alignment fits), else plane-sweep stereo
     (`sweep_references`) with each generated view as reference and the other generated views
@@ -237,7 +237,7 @@ def estimate_generated_depth(
         images: per generated view [H, W, 3] uint8 RGB (inpainted).
         cameras: their cameras; rendered_depths: [H, W] depths rendered from the surfels;
             seen: [H, W] bool visibility masks.
-        config: the pipeline config (depth_init and device are used).
+        depth_init: the depth_init stage's section; device: where a network runs.
         reference_images, reference_cameras: the training photos and their cameras (stereo
             sources; unused by a monocular backend).
         note: receives one line saying which backend ran and how many estimates are usable.
@@ -254,8 +254,8 @@ def estimate_generated_depth(
         raise ValueError("reference_images and reference_cameras must have the same length")
     if not images:
         return []
-    resolved = resolve_backend(config.depth_init, device=config.device)
-    mvs = config.depth_init.mvs
+    resolved = resolve_backend(depth_init, device=device)
+    mvs = depth_init.mvs
     generated = [
         DepthView(image=np.asarray(img), camera=cam, depth_range=rendered_depth_range(depth, mask, mvs))
         for img, cam, depth, mask in zip(images, cameras, rendered_depths, seen)

@@ -15,7 +15,7 @@ import numpy as np
 from g4splat_shared.camera import Camera
 
 from g4splat.generative.novel_cameras import PlaneTarget
-from g4splat.planes.export import PLANES_JSON
+from g4splat.job.layout import PLANES_JSON
 from g4splat.planes.files import ViewPlaneDepth
 
 

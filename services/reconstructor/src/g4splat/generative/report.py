@@ -18,8 +18,9 @@ from g4splat_shared.atomic import atomic_write_text
 from PIL import Image
 
 from g4splat.generative import files
+from g4splat.job import layout
+from g4splat.job.layout import MANIFEST_FILE, REPORT_FILE
 
-REPORT_FILE = "report.html"
 REPORT_DIR = "report"
 THUMBNAIL_SIZE = 192
 """Longer side of a thumbnail, pixels."""
@@ -81,12 +82,12 @@ def write_report(out_dir: Path) -> Path:
     """Write `OUT/report.html` (and its thumbnails) for every finished loop; returns its path."""
     out_dir = Path(out_dir)
     sections = []
-    for loop in files.finished_loops(out_dir):
+    for loop in layout.finished_loops(out_dir):
         doc = files.load_loop_record(out_dir, loop)
         if doc is None:
             continue
         sections.append(f"<h2>Loop {loop}</h2>\n{_figures(doc)}\n{_grid(out_dir, loop, doc)}")
-    manifest = out_dir / "manifest.json"
+    manifest = out_dir / MANIFEST_FILE
     title = "G4Splat run"
     if manifest.exists():
         meta = json.loads(manifest.read_text())

@@ -6,7 +6,7 @@ import stat
 import zipfile
 from pathlib import Path, PurePosixPath
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.ingest.publish import fresh_dir
 
 _CHUNK = 1 << 20

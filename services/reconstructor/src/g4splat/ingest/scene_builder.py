@@ -29,7 +29,7 @@ from g4splat_shared.scene_io import (
 from g4splat_shared.scene_io.colmap import is_colmap_model
 from g4splat_shared.scene_io.scene import GT_DEPTH_DIR, GT_MESH, METADATA_FILE, SPARSE_MODEL_DIR, TRANSFORMS_FILE
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.ingest.config import IngestConfig
 from g4splat.ingest.images import Photo, UnreadableImage, read_photo, write_photo
 from g4splat.ingest.sources import InputKind, natural_sorted

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from g4splat_shared.scene_io import IMAGE_SUFFIXES
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.ingest.archive import is_junk_name, unpack_zip
 
 VIDEO_SUFFIXES = (".mp4", ".mov", ".webm", ".mkv", ".avi", ".m4v")

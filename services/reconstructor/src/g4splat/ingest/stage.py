@@ -7,23 +7,13 @@ zip holding just one video). Zips unpack into `work/ingest/unpacked/`.
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from g4splat.ingest.publish import fresh_dir, publish_dir, remove_path
 from g4splat.ingest.scene_builder import build_from_photos, build_from_scene, build_from_video
 from g4splat.ingest.sources import InputKind, resolve_input
-from g4splat.pipeline.context import JobContext
-
-INGESTED_SCENE_DIR = Path("work") / "ingest" / "scene"
-"""Where the ingested scene folder is published, relative to the job folder."""
-
-
-def ingested_scene_dir(ctx: JobContext) -> Path:
-    """The scene the poses stage reads: the ingested one once ingest ran, else `ctx.scene_dir`
-    (a scene folder handed to the later stages directly, as stage tests do)."""
-    published = ctx.out_dir / INGESTED_SCENE_DIR
-    return published if published.is_dir() else ctx.scene_dir
+from g4splat.job.context import JobContext
+from g4splat.job.layout import INGESTED_SCENE_DIR
 
 
 class IngestStage:

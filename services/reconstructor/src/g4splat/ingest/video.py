@@ -15,7 +15,7 @@ from types import ModuleType
 
 import numpy as np
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.ingest.config import VideoConfig
 from g4splat.ingest.keyframes import laplacian_variance, min_keyframe_gap, select_keyframes
 

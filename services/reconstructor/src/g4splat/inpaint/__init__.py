@@ -9,8 +9,7 @@ from g4splat.inpaint.client import (
     InpaintView,
     InProcessTransport,
     QueueTransport,
-    current_inpaint_client,
-    using_inpaint_client,
+    in_process_client,
 )
 
 __all__ = [
@@ -22,6 +21,5 @@ __all__ = [
     "InpaintTimeout",
     "InpaintView",
     "QueueTransport",
-    "current_inpaint_client",
-    "using_inpaint_client",
+    "in_process_client",
 ]

@@ -4,24 +4,21 @@
 - `QueueTransport` stores the request in the artifact store, sends its path to the queue
   ``inpaint.<backend>`` and waits for the result file an inpaint worker writes beside it.
 
-Stages ask `current_inpaint_client()`; the reconstruct worker installs a queue client for the
-job it runs with `using_inpaint_client`.
+Stages receive the client through the job context (`JobContext.inpaint_client`): `g4splat run`
+passes an in-process one (`in_process_client`), the reconstruct worker a queue client filed
+under the job's id.
 """
 
 from __future__ import annotations
 
-import contextlib
-import os
+import functools
 import time
-from collections.abc import Iterator, Sequence
-from contextvars import ContextVar
-from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from g4splat_shared.atomic import atomic_write_text
-from g4splat_shared.camera import Camera
 from g4splat_shared.enums import InpainterBackend
 from g4splat_shared.inpaint_protocol import (
     INPAINT_TASK,
@@ -41,6 +38,9 @@ from g4splat_shared.inpaint_protocol import (
     resolve_ref,
     write_request_images,
 )
+from g4splat_shared.queues import celery_delivery_settings
+
+from g4splat.job.inpaint import InpaintOutput, InpaintTarget, InpaintView
 
 
 class InpaintTimeout(Exception):
@@ -55,32 +55,6 @@ class InpaintFailed(Exception):
     def __init__(self, message: str, code: str = "inpaint_failed") -> None:
         super().__init__(message)
         self.code = code
-
-
-@dataclass(frozen=True)
-class InpaintView:
-    """A reference photo: image [H, W, 3] uint8 and its camera."""
-
-    image: np.ndarray
-    camera: Camera
-
-
-@dataclass(frozen=True)
-class InpaintTarget:
-    """A render to complete: image [H, W, 3] uint8, seen [H, W] bool (True = keep), camera."""
-
-    image: np.ndarray
-    seen: np.ndarray
-    camera: Camera
-
-
-@dataclass(frozen=True)
-class InpaintOutput:
-    """The completed targets, [H, W, 3] uint8 each, in the order they were given."""
-
-    request_id: str
-    images: tuple[np.ndarray, ...]
-    timings: InpaintTimings
 
 
 class InpaintTransport(Protocol):
@@ -150,14 +124,12 @@ class QueueTransport:
         return completed, stored.timings or InpaintTimings(inpaint_s=0.0, total_s=0.0)
 
     def _submit(self, request: InpaintRequest, images: InpaintImages) -> None:
-        from g4splat.worker.celery_app import celery_for
-
         result_path = resolve_ref(self.root, request.result_ref())
         # A stored failure would end the wait at once; the new ask must see a fresh answer.
         result_path.unlink(missing_ok=True)
         write_request_images(self.root, request, images)
         atomic_write_text(resolve_ref(self.root, request.request_ref()), request.model_dump_json(indent=2) + "\n")
-        celery_for(self.broker_url, self.visibility_timeout_s).send_task(
+        _producer(self.broker_url, self.visibility_timeout_s).send_task(
             INPAINT_TASK, args=[str(request.request_ref())], queue=inpaint_queue(request.backend)
         )
 
@@ -249,27 +221,16 @@ class InpaintClient:
         return InpaintOutput(request_id=request_id, images=tuple(completed), timings=timings)
 
 
-_current: ContextVar[InpaintClient | None] = ContextVar("g4splat_inpaint_client", default=None)
+def in_process_client(weights_dir: Path | None = None, device: str = "cpu") -> InpaintClient:
+    """A client whose backends run in this process (job id 'local'), as `g4splat run` uses."""
+    return InpaintClient(InProcessTransport(weights_dir, device))
 
 
-def current_inpaint_client() -> InpaintClient:
-    """The client installed for the running job, else an in-process one (job id 'local').
+@functools.lru_cache(maxsize=8)
+def _producer(broker_url: str, visibility_timeout_s: int) -> Any:
+    """A Celery app that only sends inpaint requests (one per broker, cached per process)."""
+    from celery import Celery
 
-    The in-process fallback finds diffusion weights under ``$G4SPLAT_WEIGHTS_DIR``.
-    """
-    client = _current.get()
-    if client is None:
-        weights = os.environ.get("G4SPLAT_WEIGHTS_DIR")
-        client = InpaintClient(InProcessTransport(Path(weights) if weights else None))
-        _current.set(client)
-    return client
-
-
-@contextlib.contextmanager
-def using_inpaint_client(client: InpaintClient) -> Iterator[InpaintClient]:
-    """Make `client` the one `current_inpaint_client` returns inside the block."""
-    token = _current.set(client)
-    try:
-        yield client
-    finally:
-        _current.reset(token)
+    app = Celery("g4splat-inpaint-client", broker=broker_url, set_as_current=False)
+    app.conf.update(celery_delivery_settings(visibility_timeout_s))
+    return app

@@ -10,9 +10,9 @@ from g4splat_shared.camera import Camera
 
 from g4splat.mesh.clean import keep_large_components
 from g4splat.mesh.config import FusedDepth, MeshConfig
-from g4splat.mesh.surfel_render import SurfelRender
 from g4splat.mesh.tsdf import DepthView, TsdfParams, derive_tsdf_params, fuse_tsdf
 from g4splat.mesh.types import TriangleMesh
+from g4splat.render.surfels import SurfelRender
 
 
 @dataclass(frozen=True)

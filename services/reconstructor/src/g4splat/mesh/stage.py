@@ -10,23 +10,21 @@ from typing import Any
 from g4splat_shared.atomic import atomic_write_with
 from PIL import Image
 
-from g4splat.export.mesh_files import write_mesh_files
+from g4splat.job.context import JobContext
+from g4splat.job.layout import MESH_PREVIEW_FILE, current_surfels_path
 from g4splat.mesh.extract import depth_view, extract_mesh
+from g4splat.mesh.mesh_files import write_mesh_files
 from g4splat.mesh.preview import preview_camera, render_mesh_preview
-from g4splat.mesh.surfel_render import render_surfels
-from g4splat.pipeline.context import JobContext
 from g4splat.poses.views import PosedViews, downscaled
-
-PREVIEW_FILE = "renders/mesh_preview.png"
+from g4splat.render.surfels import render_surfels
 
 
 class MeshStage:
     name = "mesh"
 
     def run(self, ctx: JobContext) -> dict[str, Any]:
-        from g4splat.train.checkpoint import load_checkpoint
-        from g4splat.train.stage import current_surfels_path
-        from g4splat.train.trainer import resolve_raster
+        from g4splat.render.backend_choice import resolve_raster
+        from g4splat.render.checkpoint import load_checkpoint
 
         config = ctx.config.mesh
         train = ctx.config.train
@@ -61,5 +59,5 @@ class MeshStage:
         ctx.report(0.9, "preview")
         view = preview_camera(views.train_cameras(), config.preview_width)
         picture = render_mesh_preview(result.mesh, view)
-        atomic_write_with(ctx.out_dir / PREVIEW_FILE, lambda tmp: Image.fromarray(picture).save(tmp))
+        atomic_write_with(ctx.out_dir / MESH_PREVIEW_FILE, lambda tmp: Image.fromarray(picture).save(tmp))
         return {**result.summary(), "views": len(cameras), "backend": backend}

@@ -275,7 +275,7 @@ class PlanesConfig(BaseModel):
     weights_dir: Path | None = Field(
         None,
         description="Folder of model weights; SAM reads <weights_dir>/sam/ (a transformers "
-        "save_pretrained folder of SamModel and SamProcessor). Falls back to $G4SPLAT_WEIGHTS_DIR.",
+        "save_pretrained folder of SamModel and SamProcessor). A job fills it from the service settings ($G4SPLAT_WEIGHTS_DIR) when unset.",
     )
     normal_clusters: NormalClusterConfig = Field(default_factory=NormalClusterConfig)
     superpixel: SuperpixelConfig = Field(default_factory=SuperpixelConfig)

@@ -20,14 +20,14 @@ from typing import Any
 import numpy as np
 from g4splat_shared.atomic import atomic_write_json, atomic_write_with
 from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
+from g4splat_shared.scene_io.ply import write_vertex_ply
 from PIL import Image
 
-from g4splat.export.ply import write_vertex_ply
+from g4splat.job.layout import PLANES_JSON
 from g4splat.planes.plane_depth import DepthSource, PlaneAwareDepth
 from g4splat.planes.plane_masks import PlaneMasks
 from g4splat.planes.scene_planes import PlaneView, ScenePlanes
 
-PLANES_JSON = "planes.json"
 UNFITTED_COLOUR = np.array([128, 128, 128], dtype=np.uint8)
 """Planes that could not be fitted are drawn grey."""
 

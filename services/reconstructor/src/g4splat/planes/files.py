@@ -21,9 +21,8 @@ from typing import Any
 import numpy as np
 from g4splat_shared.atomic import atomic_write_json, atomic_write_with
 
-PLANES_DIR = Path("work") / "planes"
-INDEX_FILE = "planes_index.json"
-MEMBERSHIP_FILE = "global_planes.json"
+from g4splat.job.layout import PLANES_DIR, PLANES_MEMBERSHIP_FILE
+from g4splat.job.layout import PLANES_INDEX_FILE as INDEX_FILE
 
 
 @dataclass(frozen=True)
@@ -91,10 +90,5 @@ def load_plane_depths(out_dir: Path) -> dict[str, ViewPlaneDepth]:
     return {entry["name"]: load_view(out_dir, entry["name"]) for entry in doc["views"]}
 
 
-def planes_published(out_dir: Path) -> bool:
-    """Whether the planes stage published plane-aware depth in `out_dir`."""
-    return (Path(out_dir) / PLANES_DIR / INDEX_FILE).is_file()
-
-
 def membership_path(out_dir: Path) -> Path:
-    return Path(out_dir) / PLANES_DIR / MEMBERSHIP_FILE
+    return Path(out_dir) / PLANES_DIR / PLANES_MEMBERSHIP_FILE

@@ -15,7 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.planes.config import PlanesConfig, SamConfig, SegmentationBackend, SuperpixelConfig
 
 SAM_WEIGHTS_SUBDIR = "sam"
@@ -195,8 +195,9 @@ class SamSegmenter:
 
 
 def sam_folder(config: PlanesConfig) -> Path:
-    """`<weights_dir>/sam`, the weights folder taken from the config, else $G4SPLAT_WEIGHTS_DIR."""
-    root = config.weights_dir or Path(os.environ.get("G4SPLAT_WEIGHTS_DIR", "weights"))
+    """`<weights_dir>/sam`, the weights folder taken from the config (the job fills it from the
+    service settings), else `weights/sam`."""
+    root = config.weights_dir or Path("weights")
     return Path(root) / SAM_WEIGHTS_SUBDIR
 
 

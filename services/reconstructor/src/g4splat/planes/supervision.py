@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from g4splat.planes.files import ViewPlaneDepth, load_plane_depths
-from g4splat.train.views import TrainView
+from g4splat.render.views import TrainView
 
 
 def plane_maps_at(view: ViewPlaneDepth, width: int, height: int) -> tuple[Tensor, Tensor]:

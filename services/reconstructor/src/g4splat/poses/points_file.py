@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 from g4splat_shared.scene_io import SparsePoints
+from g4splat_shared.scene_io.ply import read_vertex_ply, write_vertex_ply
 
-from g4splat.export.ply import read_vertex_ply, write_vertex_ply
+from g4splat.job.layout import POINTS_FILE
 
-POINTS_FILE = Path("work") / "points" / "points3D.ply"
 """Relative to the job folder."""
 
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from g4splat.errors import UserError
-from g4splat.pipeline.context import JobContext
+from g4splat.core.errors import UserError
+from g4splat.job.context import JobContext
 from g4splat.poses.points_file import write_points
 from g4splat.poses.posed_scene import posed_scene_dir
 from g4splat.poses.stage import load_posed_scene

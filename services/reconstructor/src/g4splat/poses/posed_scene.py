@@ -16,20 +16,19 @@ from typing import Any
 import numpy as np
 from g4splat_shared.atomic import atomic_write_json
 from g4splat_shared.camera import Camera
-from g4splat_shared.scene_io import Scene, Split, write_colmap_text, write_split
+from g4splat_shared.scene_io import Scene, Split, load_scene, write_colmap_text, write_split
 from g4splat_shared.scene_io.scene import METADATA_FILE, SPARSE_MODEL_DIR
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.ingest.images import read_photo, write_photo
 from g4splat.ingest.publish import fresh_dir, publish_dir
 from g4splat.ingest.sources import natural_sorted
 from g4splat.ingest.working_view import working_keypoints, working_view
-from g4splat.pipeline.context import JobContext
+from g4splat.job.context import JobContext
+from g4splat.job.layout import POSED_SCENE_DIR
 from g4splat.poses.sfm import SfmResult, run_sfm
 from g4splat.poses.view_selection import points_seen_by, training_split
 
-POSED_SCENE_DIR = Path("work") / "poses" / "scene"
-"""Relative to the job folder."""
 _NO_RESIZE = 1 << 30
 # A metric input stays metric only with its own poses; SfM picks its own frame and unit.
 _FRAME_KEYS = ("scale", "up")
@@ -40,6 +39,25 @@ def posed_scene_dir(ctx: JobContext) -> Path:
     (a posed scene handed to a later stage directly, as stage tests do)."""
     published = ctx.out_dir / POSED_SCENE_DIR
     return published.resolve() if published.exists() else ctx.scene_dir
+
+
+def load_posed_scene(scene_dir: Path, split_file: str = "split.json") -> Scene:
+    """The scene, refusing folders that cannot be read and scenes without poses.
+
+    Raises:
+        UserError: unreadable scene, or no poses (sparse/0 or transforms.json).
+    """
+    try:
+        scene = load_scene(scene_dir, split_file=split_file)
+    except ValueError as exc:
+        raise UserError(f"cannot read scene: {exc}", code="bad_scene") from exc
+    if scene.cameras is None:
+        raise UserError(
+            f"{scene_dir} has no poses (no sparse/0 or transforms.json): unposed input needs the "
+            "SfM stage: run the poses stage on it first",
+            code="unposed",
+        )
+    return scene
 
 
 def pose_unposed_scene(ctx: JobContext, scene: Scene) -> dict[str, Any]:

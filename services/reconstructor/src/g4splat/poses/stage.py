@@ -18,31 +18,12 @@ from g4splat_shared.camera import Camera
 from g4splat_shared.scene_io import Scene, load_scene, undistort_image
 from PIL import Image
 
-from g4splat.errors import UserError
-from g4splat.ingest.stage import ingested_scene_dir
-from g4splat.pipeline.context import JobContext
-from g4splat.poses.posed_scene import link_given_scene, pose_unposed_scene, posed_scene_dir
+from g4splat.core.errors import UserError
+from g4splat.job.context import JobContext
+from g4splat.job.layout import ingested_scene_dir
+from g4splat.poses.posed_scene import link_given_scene, load_posed_scene, pose_unposed_scene, posed_scene_dir
 from g4splat.poses.up_and_scale import estimate_scene_frame
 from g4splat.poses.views import PosedView, PosedViews, evenly_spaced, spread_views
-
-
-def load_posed_scene(scene_dir: Path, split_file: str = "split.json") -> Scene:
-    """The scene, refusing folders that cannot be read and scenes without poses.
-
-    Raises:
-        UserError: unreadable scene, or no poses (sparse/0 or transforms.json).
-    """
-    try:
-        scene = load_scene(scene_dir, split_file=split_file)
-    except ValueError as exc:
-        raise UserError(f"cannot read scene: {exc}", code="bad_scene") from exc
-    if scene.cameras is None:
-        raise UserError(
-            f"{scene_dir} has no poses (no sparse/0 or transforms.json): unposed input needs the "
-            "SfM stage: run the poses stage on it first",
-            code="unposed",
-        )
-    return scene
 
 
 def choose_views(scene: Scene, views: int | None, ctx: JobContext) -> tuple[list[str], list[str]]:
@@ -95,7 +76,7 @@ class PosesStage:
 
     def run(self, ctx: JobContext) -> dict[str, Any]:
         config = ctx.config.poses
-        source = _read_scene(ingested_scene_dir(ctx))
+        source = _read_scene(ingested_scene_dir(ctx.out_dir, ctx.scene_dir))
         views = config.views
         sfm: dict[str, Any] = {}
         if source.cameras is None:

@@ -27,9 +27,9 @@ import numpy as np
 from g4splat_shared.atomic import atomic_write_json
 from g4splat_shared.camera import Camera
 
+from g4splat.job.layout import SCENE_FRAME_FILE
 from g4splat.poses.config import SceneFrameConfig
 
-SCENE_FRAME_FILE = Path("work") / "poses" / "scene_frame.json"
 """Where the poses stage stores the frame, relative to the job folder."""
 _RANSAC_CHUNK = 64
 _RANSAC_MAX_POINTS = 20_000

@@ -15,7 +15,7 @@ import numpy as np
 from g4splat_shared.camera import Camera
 from g4splat_shared.scene_io import SparsePoints, Split
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.poses.views import spread_views
 
 

@@ -16,7 +16,8 @@ import numpy as np
 from g4splat_shared.atomic import atomic_write_json
 from g4splat_shared.camera import Camera
 
-VIEWS_FILE = Path("work") / "poses" / "views.json"
+from g4splat.job.layout import VIEWS_FILE
+
 """Where the poses stage publishes the views, relative to the job folder."""
 
 
@@ -130,7 +131,7 @@ def evenly_spaced(items: Sequence[Any], count: int | None) -> list[Any]:
 
 
 def downscaled(camera: Camera, downscale: float) -> Camera:
-    """`camera` at 1/downscale resolution, rounded as `g4splat.train.views.resize_view` rounds."""
+    """`camera` at 1/downscale resolution, rounded as `g4splat.render.views.resize_view` rounds."""
     if downscale == 1.0:
         return camera
     return camera.resized(max(1, round(camera.width / downscale)), max(1, round(camera.height / downscale)))

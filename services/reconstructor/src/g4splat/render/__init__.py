@@ -1,4 +1,7 @@
-"""2DGS surfel rasterizer: `rasterize_surfels` on the `cpu`, `torch` or `gsplat` backend.
+"""2DGS surfel rasterizer: `rasterize_surfels` on the `cpu`, `torch` or `gsplat` backend, and
+what every stage that renders shares: the surfel model (`surfel_model`) and its checkpoints
+(`checkpoint`), the training view (`views`), renders as arrays (`surfels`) and the backend
+fallback (`backend_choice`).
 
 Importing this package is light (no torch): the torch-backed names load on first access, so
 that `g4splat.config` can compose `RasterConfig` without pulling torch into the API service.

@@ -15,22 +15,19 @@ import numpy as np
 from g4splat_shared.atomic import atomic_write_with
 from PIL import Image
 
+from g4splat.job.context import JobContext
+from g4splat.job.layout import TEST_DEPTH_DIR, TEST_RENDERS_DIR, current_surfels_path
 from g4splat.mesh.extract import depth_view
-from g4splat.mesh.surfel_render import render_surfels
-from g4splat.pipeline.context import JobContext
 from g4splat.poses.views import PosedViews
-
-RENDERS_DIR = "renders/test"
-DEPTH_DIR = "depth/test"
+from g4splat.render.surfels import render_surfels
 
 
 class RenderTestStage:
     name = "render_test"
 
     def run(self, ctx: JobContext) -> dict[str, Any]:
-        from g4splat.train.checkpoint import load_checkpoint
-        from g4splat.train.stage import current_surfels_path
-        from g4splat.train.trainer import resolve_raster
+        from g4splat.render.backend_choice import resolve_raster
+        from g4splat.render.checkpoint import load_checkpoint
 
         views = PosedViews.load(ctx.out_dir)
         if not views.test:
@@ -54,8 +51,8 @@ class RenderTestStage:
             )
             rgb = (np.clip(render.rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
             depth = depth_view(render, view.camera, ctx.config.mesh).depth
-            png = ctx.out_dir / RENDERS_DIR / f"{view.stem}.png"
+            png = ctx.out_dir / TEST_RENDERS_DIR / f"{view.stem}.png"
             atomic_write_with(png, lambda tmp: Image.fromarray(rgb).save(tmp))
-            atomic_write_with(ctx.out_dir / DEPTH_DIR / f"{view.stem}.npy", lambda tmp: np.save(tmp, depth))
+            atomic_write_with(ctx.out_dir / TEST_DEPTH_DIR / f"{view.stem}.npy", lambda tmp: np.save(tmp, depth))
             coverage.append(float((depth > 0).mean()))
         return {"views": len(views.test), "backend": backend, "mean_depth_coverage": float(np.mean(coverage))}

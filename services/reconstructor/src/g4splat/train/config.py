@@ -62,7 +62,7 @@ class TrainConfig(BaseModel):
         1.0,
         ge=1.0,
         description="Training resolution = input resolution / downscale; the caller resizes "
-        "views (train.views.resize_view) before training.",
+        "views (render.views.resize_view) before training.",
     )
     max_surfels: int = Field(
         3_000_000,

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from g4splat.train.views import TrainView
+from g4splat.render.views import TrainView
 
 
 @dataclass(frozen=True)

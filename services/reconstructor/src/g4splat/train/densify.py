@@ -12,9 +12,9 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from g4splat.render.surfel_model import SurfelModel, quaternion_to_matrix
 from g4splat.train.config import TrainConfig
 from g4splat.train.optim import SurfelOptimizer
-from g4splat.train.surfel_model import SurfelModel, quaternion_to_matrix
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ import torch
 from g4splat_shared.camera import Camera
 from scipy.spatial import cKDTree
 
-from g4splat.train.surfel_model import (
+from g4splat.render.surfel_model import (
     SurfelModel,
     num_sh_coefficients,
     quaternion_from_z_to,

@@ -8,8 +8,8 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
+from g4splat.render.surfel_model import SurfelModel
 from g4splat.train.config import TrainConfig
-from g4splat.train.surfel_model import SurfelModel
 
 
 def scene_extent(camera_centers: np.ndarray, *, margin: float = 1.1, points: np.ndarray | None = None) -> float:

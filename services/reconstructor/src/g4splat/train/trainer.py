@@ -19,36 +19,35 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from g4splat.geometry.depth import face_camera, normals_from_depth
 from g4splat.render import (
     RasterBackend,
     RasterConfig,
     RasterOutput,
     ScreenGradScale,
-    has_cpu_backend,
     rasterize_surfels,
 )
+from g4splat.render.backend_choice import resolve_raster
+from g4splat.render.surfel_model import SurfelModel
+from g4splat.render.views import TrainView
 from g4splat.train.config import TrainConfig
 from g4splat.train.densify import DensificationStats, DensifyReport, densify_and_prune, reset_opacity
 from g4splat.train.losses import (
-    anisotropy_loss,
     CurvatureTarget,
+    anisotropy_loss,
     curvature_loss,
     curvature_target,
     depth_distortion_loss,
     depth_loss,
     depth_normal_consistency_loss,
     depth_order_loss,
-    face_camera,
     normal_prior_loss,
-    normals_from_depth,
     rgb_loss,
     step_schedule,
     structure_factor,
     supervision_valid,
 )
 from g4splat.train.optim import SurfelOptimizer, scene_extent
-from g4splat.train.surfel_model import SurfelModel
-from g4splat.train.views import TrainView
 
 
 @dataclass(frozen=True)
@@ -284,17 +283,6 @@ def _render(model: SurfelModel, pv: _PreparedView, background: Tensor, raster: R
         backend=raster.backend,
         config=raster,
     )
-
-
-def resolve_raster(raster: RasterConfig) -> tuple[RasterConfig, list[str]]:
-    """`raster`, with the 'cpu' backend swapped for 'torch' when the native build is unavailable.
-
-    Returns the settings to use and the notes to record (empty when nothing changed).
-    """
-    if raster.backend is RasterBackend.CPU and not has_cpu_backend():
-        note = "native cpu rasterizer unavailable (see g4splat.render.cpu_backend); trained with the torch backend"
-        return raster.model_copy(update={"backend": RasterBackend.TORCH}), [note]
-    return raster, []
 
 
 def train_surfels(

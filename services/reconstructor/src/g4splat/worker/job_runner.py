@@ -15,7 +15,6 @@ listing them in the record, once.
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import threading
 from collections.abc import Callable
@@ -28,9 +27,9 @@ from g4splat_shared.artifact_store import JobNotFound, JobStore, describe_artifa
 from g4splat_shared.events import JobEvent, JobEventType
 from g4splat_shared.jobs import JobError, JobRecord, JobStatus, utc_now
 
-from g4splat.errors import UserError
-from g4splat.pipeline.context import JobCanceled
-from g4splat.pipeline.manifest import Manifest
+from g4splat.core.errors import UserError
+from g4splat.job.context import JobCanceled
+from g4splat.job.manifest import Manifest
 from g4splat.worker.attempt import AttemptGuard, EventPublisher, RecordProgress
 from g4splat.worker.lease import (
     LeaseHeartbeat,
@@ -89,7 +88,7 @@ class RunnerConfig:
 
 
 class Pipeline(Protocol):
-    """The signature of `g4splat.pipeline.reconstruct.run_reconstruction`."""
+    """The signature of `g4splat.methods.reconstruct.run_reconstruction`."""
 
     def __call__(self, input_path: Path, out_dir: Path, **kwargs: Any) -> Manifest: ...
 
@@ -127,7 +126,7 @@ def run_job(
     pipeline: Pipeline,
     events: EventPublisher,
     holder: str | None = None,
-    around_pipeline: Callable[[JobRecord], contextlib.AbstractContextManager[Any]] | None = None,
+    pipeline_options: Callable[[JobRecord], dict[str, Any]] | None = None,
 ) -> RunOutcome:
     """Run job `job_id` for one delivery of its message.
 
@@ -138,8 +137,8 @@ def run_job(
         pipeline: `run_reconstruction` (tests pass fakes with its signature).
         events: where live events go.
         holder: the lease holder id of this attempt (`new_holder()` when None).
-        around_pipeline: given the record, a context manager entered around the pipeline call
-            (the worker installs the job's inpaint client with it).
+        pipeline_options: given the record, more keyword arguments of the pipeline call (the
+            worker passes the job's inpaint client).
     Returns:
         What this delivery did; the record says what became of the job.
     """
@@ -164,7 +163,7 @@ def run_job(
 
     heartbeat = LeaseHeartbeat(store, job_id, holder, attempt, config.lease_ttl_s, config.renew_every_s)
     with heartbeat:
-        return _run_attempt(store, job_id, holder, attempt, heartbeat.lost, config, pipeline, events, around_pipeline)
+        return _run_attempt(store, job_id, holder, attempt, heartbeat.lost, config, pipeline, events, pipeline_options)
 
 
 def _run_attempt(
@@ -176,7 +175,7 @@ def _run_attempt(
     config: RunnerConfig,
     pipeline: Pipeline,
     events: EventPublisher,
-    around_pipeline: Callable[[JobRecord], contextlib.AbstractContextManager[Any]] | None,
+    pipeline_options: Callable[[JobRecord], dict[str, Any]] | None,
 ) -> RunOutcome:
     guard = AttemptGuard(store, job_id, holder, attempt, lost, config.cancel_poll_s)
     progress = RecordProgress(store, job_id, holder, attempt, events, lost, config.progress_write_s)
@@ -185,20 +184,20 @@ def _run_attempt(
     events.publish(job_id, JobEvent(type=JobEventType.STATUS, status=JobStatus.RUNNING, message=f"attempt {attempt}"))
     if record.cancel_requested:
         return finish(JobStatus.CANCELED)
-    scope = around_pipeline(record) if around_pipeline is not None else contextlib.nullcontext()
+    options = pipeline_options(record) if pipeline_options is not None else {}
     try:
-        with scope:
-            pipeline(
-                store.input_path(record),
-                store.out_dir(record.id),
-                method=record.method,
-                preset=record.preset,
-                seed=record.seed,
-                views=record.views,
-                inpainter=record.inpainter,
-                progress=progress,
-                is_canceled=guard,
-            )
+        pipeline(
+            store.input_path(record),
+            store.out_dir(record.id),
+            method=record.method,
+            preset=record.preset,
+            seed=record.seed,
+            views=record.views,
+            inpainter=record.inpainter,
+            progress=progress,
+            is_canceled=guard,
+            **options,
+        )
     except JobCanceled:
         if lost.is_set():
             return RunOutcome(job_id, Outcome.LEASE_LOST, attempt)

@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator
-
 from g4splat_shared.artifact_store import JobStore
 from g4splat_shared.jobs import JobRecord
 
 from g4splat.core.settings import InpaintTransportKind, Settings
-from g4splat.inpaint.client import InpaintClient, InProcessTransport, QueueTransport, using_inpaint_client
+from g4splat.inpaint.client import InpaintClient, InProcessTransport, QueueTransport
 from g4splat.worker.enqueue import enqueue_reconstruction, enqueued_attempts, redis_client
 from g4splat.worker.job_runner import RunnerConfig, RunOutcome, run_job
 from g4splat.worker.live_events import RedisEventPublisher
@@ -36,12 +33,7 @@ def inpaint_client_for(settings: Settings, record: JobRecord) -> InpaintClient:
 
 def run_job_for(settings: Settings, job_id: str) -> RunOutcome:
     """One delivery of job `job_id`, with the real pipeline."""
-    from g4splat.pipeline.reconstruct import run_reconstruction
-
-    @contextlib.contextmanager
-    def job_scope(record: JobRecord) -> Iterator[None]:
-        with using_inpaint_client(inpaint_client_for(settings, record)):
-            yield
+    from g4splat.methods.reconstruct import run_reconstruction
 
     return run_job(
         JobStore(settings.artifact_root),
@@ -49,7 +41,10 @@ def run_job_for(settings: Settings, job_id: str) -> RunOutcome:
         config=runner_config(settings),
         pipeline=run_reconstruction,
         events=RedisEventPublisher(redis_client(settings.redis_url)),
-        around_pipeline=job_scope,
+        pipeline_options=lambda record: {
+            "inpaint_client": inpaint_client_for(settings, record),
+            "weights_dir": settings.configured_weights_dir(),
+        },
     )
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from g4splat.export.mesh_files import glb_bytes, write_mesh_files
+from g4splat.mesh.mesh_files import glb_bytes, write_mesh_files
 from g4splat.mesh.types import TriangleMesh
 
 

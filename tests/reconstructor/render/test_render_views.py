@@ -9,7 +9,7 @@ import pytest
 import torch
 from g4splat_shared.camera import Camera, intrinsics_from_fov
 
-from g4splat.train.views import TrainView, resize_view
+from g4splat.render.views import TrainView, resize_view
 
 
 def camera(w: int = 8, h: int = 6) -> Camera:

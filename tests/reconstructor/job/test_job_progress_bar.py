@@ -2,8 +2,8 @@ from __future__ import annotations
 
 import io
 
-from g4splat.pipeline import cli_progress
-from g4splat.pipeline.cli_progress import TqdmProgress
+from g4splat.job import progress_bar as cli_progress
+from g4splat.job.progress_bar import TqdmProgress
 
 
 def test_without_a_terminal_each_stage_leaves_one_line(monkeypatch):

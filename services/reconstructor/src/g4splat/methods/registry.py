@@ -11,9 +11,9 @@ from typing import Any
 
 from g4splat_shared.enums import Method
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.generative.config import CameraSource, GenerativeConfig, MaskSource
-from g4splat.pipeline.stage import Stage
+from g4splat.job.stage import Stage
 
 
 def _two_dgs_stages() -> list[Stage]:

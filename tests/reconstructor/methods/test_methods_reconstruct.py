@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import pytest
-from fixtures import box_room
 from g4splat_shared.enums import InpainterBackend, Method, Preset, StageStatus
 
-from g4splat.errors import UserError
+from fixtures import box_room
+from g4splat.core.errors import UserError
 from g4splat.generative.config import CameraSource, MaskSource
-from g4splat.pipeline.context import JobCanceled
-from g4splat.pipeline.manifest import Manifest
-from g4splat.pipeline.methods import available_methods, default_method, stages_for
-from g4splat.pipeline.reconstruct import job_config, run_reconstruction
-from g4splat.pipeline.runner import stage_is_done
+from g4splat.job.context import JobCanceled
+from g4splat.job.manifest import Manifest
+from g4splat.job.runner import stage_is_done
+from g4splat.methods.reconstruct import job_config, run_reconstruction
+from g4splat.methods.registry import available_methods, default_method, stages_for
 
 
 @pytest.fixture(scope="module")

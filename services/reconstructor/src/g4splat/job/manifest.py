@@ -11,6 +11,8 @@ from g4splat_shared.atomic import atomic_write_text
 from g4splat_shared.enums import Method, Preset, StageStatus
 from pydantic import BaseModel, Field
 
+from g4splat.job.layout import MANIFEST_FILE
+
 
 def utc_now() -> str:
     return datetime.now(timezone.utc).isoformat()
@@ -51,11 +53,11 @@ class Manifest(BaseModel):
         return record
 
     def save(self, out_dir: Path) -> Path:
-        return atomic_write_text(out_dir / "manifest.json", self.model_dump_json(indent=2) + "\n")
+        return atomic_write_text(out_dir / MANIFEST_FILE, self.model_dump_json(indent=2) + "\n")
 
     @classmethod
     def load(cls, out_dir: Path) -> Manifest:
-        return cls.model_validate_json((out_dir / "manifest.json").read_text())
+        return cls.model_validate_json((out_dir / MANIFEST_FILE).read_text())
 
 
 def library_versions() -> dict[str, str]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, Protocol
 
-from g4splat.pipeline.context import JobContext
+from g4splat.job.context import JobContext
 
 
 class Stage(Protocol):

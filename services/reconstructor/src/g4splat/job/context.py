@@ -5,12 +5,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 from g4splat_shared.enums import InpainterBackend, Method, Preset
 
-from g4splat.config import PipelineConfig
-
+from g4splat.job.inpaint import Inpainter
+from g4splat.job.layout import stage_dir
 
 DEFAULT_INPAINTER = InpainterBackend.OPENCV
 """The inpainter of a job that names none: weight-free, as the inpaint workers' default."""
@@ -52,9 +52,13 @@ class JobContext:
     Attributes:
         scene_dir: the input scene folder (after ingest, a scene folder in the contract layout).
         out_dir: the output folder; each stage writes under it.
-        config: the resolved configuration.
+        config: the resolved configuration, a `g4splat.config.PipelineConfig` (that tree
+            composes every stage's section, so it lives above the stages; each stage reads its
+            own section, `ctx.config.<stage>`, and the shared `device` and `raster`).
         method, preset, seed: as in the manifest.
         inpainter: the backend that completes novel views (methods with the generative loop).
+        inpaint_client: who answers the inpaint requests of those methods (in this process or
+            through the queues); the caller that builds the job passes it.
         progress: where `report` sends progress.
         is_canceled: polled by `check`; the service makes it read the job record and the lease.
         notes: fallbacks and warnings, copied into the manifest.
@@ -62,11 +66,12 @@ class JobContext:
 
     scene_dir: Path
     out_dir: Path
-    config: PipelineConfig
+    config: Any
     method: Method
     preset: Preset
     seed: int
     inpainter: InpainterBackend = DEFAULT_INPAINTER
+    inpaint_client: Inpainter | None = None
     progress: ProgressSink = field(default_factory=SilentProgress)
     is_canceled: Callable[[], bool] = _never_canceled
     notes: list[str] = field(default_factory=list)
@@ -88,6 +93,6 @@ class JobContext:
 
     def stage_dir(self, name: str) -> Path:
         """A private working folder for a stage's intermediate files (checkpoints)."""
-        path = self.out_dir / "work" / name
+        path = stage_dir(self.out_dir, name)
         path.mkdir(parents=True, exist_ok=True)
         return path

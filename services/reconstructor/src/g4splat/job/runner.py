@@ -12,13 +12,10 @@ from g4splat_shared.atomic import atomic_write_json
 from g4splat_shared.enums import StageStatus
 
 from g4splat.core.cpu_threads import current_threads
-from g4splat.pipeline.context import JobCanceled, JobContext
-from g4splat.pipeline.manifest import Manifest, library_versions, utc_now
-from g4splat.pipeline.stage import Stage
-
-
-def done_marker(out_dir: Path, stage_name: str) -> Path:
-    return out_dir / "work" / "done" / f"{stage_name}.json"
+from g4splat.job.context import JobCanceled, JobContext
+from g4splat.job.layout import MANIFEST_FILE, done_marker
+from g4splat.job.manifest import Manifest, library_versions, utc_now
+from g4splat.job.stage import Stage
 
 
 def stage_is_done(out_dir: Path, stage_name: str) -> bool:
@@ -26,7 +23,7 @@ def stage_is_done(out_dir: Path, stage_name: str) -> bool:
 
 
 def _load_or_create_manifest(ctx: JobContext) -> Manifest:
-    path = ctx.out_dir / "manifest.json"
+    path = ctx.out_dir / MANIFEST_FILE
     if path.exists():
         manifest = Manifest.load(ctx.out_dir)
         if manifest.seed != ctx.seed or manifest.method != ctx.method:

@@ -7,9 +7,9 @@ import torch
 from g4splat_shared.enums import Method, Preset, StageStatus
 
 from g4splat.config import resolve_config
-from g4splat.pipeline.context import JobCanceled, JobContext
-from g4splat.pipeline.manifest import Manifest
-from g4splat.pipeline.runner import run_stages, stage_is_done
+from g4splat.job.context import JobCanceled, JobContext
+from g4splat.job.manifest import Manifest
+from g4splat.job.runner import run_stages, stage_is_done
 
 
 class CountingStage:

@@ -10,7 +10,7 @@ from typing import Any
 import torch
 from g4splat_shared.atomic import atomic_write_with
 
-from g4splat.train.surfel_model import SurfelModel
+from g4splat.render.surfel_model import SurfelModel
 
 CHECKPOINT_FORMAT = "g4splat-surfels/1"
 

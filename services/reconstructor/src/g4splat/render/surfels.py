@@ -10,7 +10,7 @@ from g4splat_shared.camera import Camera
 
 if TYPE_CHECKING:
     from g4splat.render import RasterConfig
-    from g4splat.train.surfel_model import SurfelModel
+    from g4splat.render.surfel_model import SurfelModel
 
 
 @dataclass(frozen=True)

@@ -1,1 +1,0 @@
-"""The job runner: stages, checkpoints, progress, cancellation, the manifest."""
