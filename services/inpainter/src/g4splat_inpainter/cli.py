@@ -42,11 +42,12 @@ def run_worker(args: argparse.Namespace) -> int:
     """Serve the inpaint queues of the configured (or `args.backend`) backends until stopped.
 
     Raises:
-        WorkerSetupError: invalid G4SPLAT_* settings or options.
+        WorkerSetupError: invalid G4SPLAT_* settings or options, or a backend that cannot load
+            here (checked before the worker starts).
     """
     from pydantic import ValidationError
 
-    from g4splat_inpainter.celery_app import make_inpaint_celery, queues_for
+    from g4splat_inpainter.celery_app import make_inpaint_celery, preflight, queues_for
     from g4splat_inpainter.settings import InpainterSettings
 
     try:
@@ -56,6 +57,11 @@ def run_worker(args: argparse.Namespace) -> int:
         raise WorkerSetupError(f"invalid G4SPLAT_* settings: {problems}", code="bad_settings") from exc
     if args.backend:
         settings = settings.model_copy(update={"inpaint_backends": [InpainterBackend(b) for b in args.backend]})
+    problems = preflight(settings)
+    if problems:
+        raise WorkerSetupError(
+            "the inpaint worker cannot serve what it was asked to:\n" + "\n".join(problems), code="backend_unavailable"
+        )
     try:
         argv = celery_worker_argv(
             queues_for(settings.inpaint_backends),

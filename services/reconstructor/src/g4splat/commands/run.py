@@ -58,6 +58,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=[b.value for b in InpainterBackend],
         help="generative backend (methods that inpaint)",
     )
+    parser.add_argument(
+        "--weights-dir",
+        type=Path,
+        metavar="W",
+        help="folder of model weights: <W>/<inpainter>/ for the diffusion inpainters (see `g4splat weights`), "
+        "<W>/depth_anything_v2/, <W>/sam/, <W>/lpips_vgg/ (default: $G4SPLAT_WEIGHTS_DIR)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of every random stage (default 0)")
     parser.add_argument(
         "--backend",
@@ -119,12 +126,12 @@ def run(args: argparse.Namespace) -> int:
         if args.backend == RasterBackend.GSPLAT.value and default_device() != "cuda":
             raise UserError("--backend gsplat needs a CUDA GPU; use cpu or torch", code="no_gpu")
         overrides.setdefault("raster", {})["backend"] = args.backend
-    weights_dir = Settings().configured_weights_dir()
+    weights_dir = args.weights_dir or Settings().configured_weights_dir()
     inpaint_client = None
     if method in INPAINTING_METHODS:
         from g4splat.inpaint.client import in_process_client
 
-        inpaint_client = in_process_client(weights_dir)
+        inpaint_client = in_process_client(weights_dir, device=overrides.get("device") or default_device())
     manifest = run_reconstruction(
         args.input,
         args.out,

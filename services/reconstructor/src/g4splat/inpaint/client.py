@@ -15,7 +15,7 @@ import functools
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from g4splat_shared.atomic import atomic_write_text
@@ -42,6 +42,10 @@ from g4splat_shared.queues import celery_delivery_settings
 
 from g4splat.job.inpaint import InpaintOutput, InpaintTarget, InpaintView
 
+if TYPE_CHECKING:
+    from g4splat_inpainter.handler import BackendPool
+    from g4splat_inpainter.runtime import RuntimeOptions
+
 
 class InpaintTimeout(Exception):
     """No inpaint worker answered in time (none running for the backend, or all busy)."""
@@ -62,23 +66,43 @@ class InpaintTransport(Protocol):
 
 
 class InProcessTransport:
-    """Runs the backend here, loading each backend once per transport."""
+    """Runs the backend here, loading each backend once per transport (on its first request).
 
-    def __init__(self, weights_dir: Path | None = None, device: str = "cpu") -> None:
-        try:
-            from g4splat_inpainter.handler import BackendPool
-        except ImportError as exc:
-            raise ImportError(
-                "in-process inpainting needs the inpainter package: pip install -e services/inpainter"
-            ) from exc
-        self._pool = BackendPool(weights_dir, device)
+    Args:
+        weights_dir: the folder holding one ``<backend>/`` folder per diffusion backend.
+        runtime: device, precision and memory options of the models
+            (`g4splat_inpainter.runtime.RuntimeOptions`); None: the inpainter's settings from
+            the ``G4SPLAT_INPAINT_*`` environment, on `device` unless they name one.
+        device: the torch device when `runtime` is None.
+    """
+
+    def __init__(
+        self, weights_dir: Path | None = None, runtime: RuntimeOptions | None = None, device: str | None = None
+    ) -> None:
+        self.weights_dir = weights_dir
+        self.runtime = runtime
+        self.device = device
+        self._pool: BackendPool | None = None
+
+    def _backend_pool(self) -> BackendPool:
+        if self._pool is None:
+            try:
+                from g4splat_inpainter.handler import BackendPool
+                from g4splat_inpainter.settings import InpainterSettings
+            except ImportError as exc:
+                raise ImportError(
+                    "in-process inpainting needs the inpainter package: pip install -e services/inpainter"
+                ) from exc
+            runtime = self.runtime if self.runtime is not None else InpainterSettings().runtime(self.device)
+            self._pool = BackendPool(self.weights_dir, runtime)
+        return self._pool
 
     def run(self, request: InpaintRequest, images: InpaintImages) -> tuple[list[np.ndarray], InpaintTimings]:
         from g4splat_inpainter.backends import BackendUnavailable
 
         start = time.perf_counter()
         try:
-            backend, load_s = self._pool.get(request.backend)
+            backend, load_s = self._backend_pool().get(request.backend)
         except BackendUnavailable as exc:
             raise InpaintFailed(str(exc), code=exc.code) from exc
         begin = time.perf_counter()
@@ -221,9 +245,10 @@ class InpaintClient:
         return InpaintOutput(request_id=request_id, images=tuple(completed), timings=timings)
 
 
-def in_process_client(weights_dir: Path | None = None, device: str = "cpu") -> InpaintClient:
-    """A client whose backends run in this process (job id 'local'), as `g4splat run` uses."""
-    return InpaintClient(InProcessTransport(weights_dir, device))
+def in_process_client(weights_dir: Path | None = None, device: str | None = None) -> InpaintClient:
+    """A client whose backends run in this process (job id 'local'), as `g4splat run` uses;
+    `device` as `InProcessTransport`'s."""
+    return InpaintClient(InProcessTransport(weights_dir, device=device))
 
 
 @functools.lru_cache(maxsize=8)
