@@ -105,10 +105,10 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     from g4splat.core.settings import Settings
+    from g4splat.inpaint.client import in_process_client
     from g4splat.job.context import SilentProgress
     from g4splat.job.progress_bar import TqdmProgress
     from g4splat.methods.reconstruct import default_device, run_reconstruction
-    from g4splat.methods.registry import INPAINTING_METHODS
 
     try:
         method = Method(args.method)
@@ -127,11 +127,8 @@ def run(args: argparse.Namespace) -> int:
             raise UserError("--backend gsplat needs a CUDA GPU; use cpu or torch", code="no_gpu")
         overrides.setdefault("raster", {})["backend"] = args.backend
     weights_dir = args.weights_dir or Settings().configured_weights_dir()
-    inpaint_client = None
-    if method in INPAINTING_METHODS:
-        from g4splat.inpaint.client import in_process_client
-
-        inpaint_client = in_process_client(weights_dir, device=overrides.get("device") or default_device())
+    # Built for every method: a single photo needs it in ingest; it loads a backend only when asked.
+    inpaint_client = in_process_client(weights_dir, device=overrides.get("device") or default_device())
     manifest = run_reconstruction(
         args.input,
         args.out,

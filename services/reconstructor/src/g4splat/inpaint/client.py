@@ -40,25 +40,11 @@ from g4splat_shared.inpaint_protocol import (
 )
 from g4splat_shared.queues import celery_delivery_settings
 
-from g4splat.job.inpaint import InpaintOutput, InpaintTarget, InpaintView
+from g4splat.job.inpaint import InpaintFailed, InpaintOutput, InpaintTarget, InpaintTimeout, InpaintView
 
 if TYPE_CHECKING:
     from g4splat_inpainter.handler import BackendPool
     from g4splat_inpainter.runtime import RuntimeOptions
-
-
-class InpaintTimeout(Exception):
-    """No inpaint worker answered in time (none running for the backend, or all busy)."""
-
-    code = "inpaint_timeout"
-
-
-class InpaintFailed(Exception):
-    """The inpainter answered with an error (e.g. a backend without its weights)."""
-
-    def __init__(self, message: str, code: str = "inpaint_failed") -> None:
-        super().__init__(message)
-        self.code = code
 
 
 class InpaintTransport(Protocol):

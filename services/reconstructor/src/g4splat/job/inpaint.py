@@ -14,7 +14,21 @@ from typing import Protocol
 import numpy as np
 from g4splat_shared.camera import Camera
 from g4splat_shared.enums import InpainterBackend
-from g4splat_shared.inpaint_protocol import InpaintTimings
+from g4splat_shared.inpaint_protocol import InpaintParameters, InpaintTimings
+
+
+class InpaintTimeout(Exception):
+    """No inpaint worker answered in time (none running for the backend, or all busy)."""
+
+    code = "inpaint_timeout"
+
+
+class InpaintFailed(Exception):
+    """The inpainter answered with an error (e.g. a backend without its weights)."""
+
+    def __init__(self, message: str, code: str = "inpaint_failed") -> None:
+        super().__init__(message)
+        self.code = code
 
 
 @dataclass(frozen=True)
@@ -52,4 +66,5 @@ class Inpainter(Protocol):
         seed: int,
         targets: Sequence[InpaintTarget],
         references: Sequence[InpaintView] = (),
+        parameters: InpaintParameters | None = None,
     ) -> InpaintOutput: ...

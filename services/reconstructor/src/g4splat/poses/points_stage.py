@@ -11,8 +11,7 @@ from typing import Any
 from g4splat.core.errors import UserError
 from g4splat.job.context import JobContext
 from g4splat.poses.points_file import write_points
-from g4splat.poses.posed_scene import posed_scene_dir
-from g4splat.poses.stage import load_posed_scene
+from g4splat.poses.posed_scene import load_posed_scene, posed_scene_dir
 from g4splat.poses.triangulate import triangulate_known_poses
 from g4splat.poses.views import PosedViews
 
