@@ -1,6 +1,6 @@
 """The packages layer: every import between two packages of `g4splat` runs downward.
 
-Bottom to top (docs/ARCHITECTURE.md): core, geometry, render -> job -> the stages, in their
+Bottom to top (docs/ARCHITECTURE.md): core, geometry and layout, render -> job -> the stages, in their
 dependency order -> config -> methods -> the adapters. A stage may use an earlier stage's
 library modules (its data readers, its numerical cores) but never its `stage` module: only the
 methods registry assembles stages. The graph is built from the source (every `import`, also
@@ -24,7 +24,8 @@ SOURCES = {
 
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("core",),
-    ("geometry",),
+    # Single-view room layout (Manhattan frame, segments, orientation): numerics the planes use.
+    ("geometry", "layout"),
     ("render",),
     ("job",),
     # The stages, each after what it reads; `synth` (the procedural benchmark rooms) stands beside them.

@@ -16,7 +16,12 @@ from PIL import Image
 from g4splat.job.layout import SCENE_FRAME_FILE
 from g4splat.planes import export
 from g4splat.planes.config import PlanesConfig
-from g4splat.planes.files import PLANES_DIR, ViewPlaneDepth, save_view
+from g4splat.planes.files import (
+    PLANES_DIR,
+    ViewPlaneDepth,
+    save_view,
+)
+from g4splat.planes.layout_views import SceneLayout, with_layout
 from g4splat.planes.plane_depth import DepthSource, PlaneAwareDepth
 from g4splat.planes.plane_masks import PlaneMasks
 from g4splat.planes.scene_planes import PlaneView, ScenePlanes, view_plane_depth
@@ -66,12 +71,16 @@ def _resized_maps(chart: Any, width: int, height: int) -> tuple[np.ndarray, ...]
     )
 
 
-def load_plane_views(out_dir: Path, resolution: int) -> tuple[list[PlaneView], dict[str, np.ndarray]]:
+def load_plane_views(
+    out_dir: Path, resolution: int, *, with_uncharted: bool = False
+) -> tuple[list[PlaneView], dict[str, np.ndarray]]:
     """The charted training views at the planes' resolution, and each view's chart curvature.
 
     Each view's camera is its input camera with the longer side at most `resolution`; images,
     charts and initial depths are resampled to it. `visible_views` is the chart's visibility
     count plus the view itself; `observed` is where the chart's depth was measured, not filled.
+    With `with_uncharted`, the training views the charts stage skipped (no initial depth) come
+    after them with no depth at all, for the layout to give them some.
     """
     import torch
 
@@ -104,7 +113,31 @@ def load_plane_views(out_dir: Path, resolution: int) -> tuple[list[PlaneView], d
             )
         )
         curvature[chart.name] = chart_curvature
+    if with_uncharted:
+        charted = {c.name for c in charts.charts}
+        for source in posed.values():
+            if source.name not in charted:
+                views.append(uncharted_view(source, resolution))
+                curvature[source.name] = np.zeros((views[-1].camera.height, views[-1].camera.width), np.float32)
     return views, curvature
+
+
+def uncharted_view(source: Any, resolution: int) -> PlaneView:
+    """A training view without a chart as the planes see it: image and camera, no depth."""
+    from g4splat.depth_init.resample import longer_side_size
+
+    width, height = longer_side_size(source.camera.width, source.camera.height, resolution)
+    nothing = np.full((height, width), np.nan, dtype=np.float32)
+    return PlaneView(
+        name=source.name,
+        camera=source.camera.resized(width, height),
+        image=_resized_image(source.image_path, width, height),
+        depth=nothing,
+        normals=np.full((height, width, 3), np.nan, dtype=np.float32),
+        visible_views=np.zeros((height, width), dtype=np.int64),
+        initial_depth=None,
+        observed=np.zeros((height, width), dtype=bool),
+    )
 
 
 def index_entry(view: PlaneView, masks: PlaneMasks, depth: PlaneAwareDepth) -> dict[str, Any]:
@@ -125,17 +158,23 @@ def publish_plane_depth(
     planes: ScenePlanes,
     config: PlanesConfig,
     curvature: Mapping[str, np.ndarray],
+    layout: SceneLayout | None = None,
+    base: Mapping[str, PlaneAwareDepth] | None = None,
 ) -> tuple[dict[str, PlaneAwareDepth], dict[str, ViewPlaneDepth], list[dict[str, Any]]]:
     """Compute and save every view's plane-aware depth (`work/planes/<stem>.*.npy`).
 
     Args:
         curvature: view name -> [H, W] mean curvature off the planes (0 is written on them).
+        layout: the layouts of the views that got one (`scene_layout`), or None.
+        base: the views' plane-aware depth before the layout, when already computed.
     Returns:
         (plane-aware depth, the published maps, index entries), per view in order.
     """
     depths, published, entries = {}, {}, []
     for view in views:
-        depth = view_plane_depth(view, masks[view.name], planes, config)
+        depth = base[view.name] if base is not None else view_plane_depth(view, masks[view.name], planes, config)
+        if layout is not None and view.name in layout.views:
+            depth = with_layout(depth, layout.views[view.name], layout.regions[view.name], config.layout)
         depths[view.name] = depth
         on_plane = depth.source == DepthSource.PLANE
         view_curvature = np.where(on_plane, 0.0, curvature[view.name]).astype(np.float32)
@@ -143,7 +182,10 @@ def publish_plane_depth(
         maps = ViewPlaneDepth(view.name, labels, depth.depth, depth.normals, view_curvature, depth.source)
         save_view(out_dir, maps)
         published[view.name] = maps
-        entries.append(index_entry(view, masks[view.name], depth))
+        entry = index_entry(view, masks[view.name], depth)
+        if layout is not None and view.name in layout.views:
+            entry["layout"] = layout.reasons[view.name]
+        entries.append(entry)
     return depths, published, entries
 
 

@@ -8,16 +8,19 @@ and the pictures of `g4splat.planes.export`.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from g4splat.job.context import JobContext
+from g4splat.planes import export
 from g4splat.planes.config import PlanesConfig
-from g4splat.planes.files import membership_path, save_index
+from g4splat.planes.files import PLANES_DIR, ViewLayoutMaps, membership_path, save_index, save_layout
+from g4splat.planes.layout_views import layout_note, layout_summary, scene_layout
 from g4splat.planes.plane_depth import DepthSource
 from g4splat.planes.publish import load_plane_views, publish_plane_depth, scene_unit_scale, write_exports
-from g4splat.planes.scene_planes import detect_planes, fit_scene_planes
+from g4splat.planes.scene_planes import detect_planes, fit_scene_planes, view_plane_depth
 from g4splat.planes.segmentation import make_segmenter
 
 
@@ -26,7 +29,7 @@ class PlanesStage:
 
     def run(self, ctx: JobContext) -> dict[str, Any]:
         config: PlanesConfig = ctx.config.planes
-        views, chart_curvature = load_plane_views(ctx.out_dir, config.resolution)
+        views, chart_curvature = load_plane_views(ctx.out_dir, config.resolution, with_uncharted=config.layout.enabled)
         unit_scale = scene_unit_scale(ctx.out_dir, ctx.scene_dir, views, config.assumed_view_depth)
         segmenter = make_segmenter(config, ctx.config.device)
         masks = {}
@@ -41,11 +44,32 @@ class PlanesStage:
             seed=ctx.seed,
             progress=lambda fraction, message: ctx.report(0.3 + 0.5 * fraction, message),
         )
-        ctx.report(0.8, "plane-aware depth")
-        depths, _, entries = publish_plane_depth(ctx.out_dir, views, masks, planes, config, chart_curvature)
+        base = {v.name: view_plane_depth(v, masks[v.name], planes, config) for v in views}
+        layout = scene_layout(
+            ctx.out_dir,
+            views,
+            planes,
+            base,
+            config,
+            unit_scale=unit_scale,
+            progress=lambda fraction, message: ctx.report(0.8 + 0.1 * fraction, message),
+        )
+        if layout is not None:
+            ctx.note(layout_note(layout))
+        ctx.report(0.9, "plane-aware depth")
+        depths, _, entries = publish_plane_depth(
+            ctx.out_dir, views, masks, planes, config, chart_curvature, layout=layout, base=base
+        )
         planes.membership.save(membership_path(ctx.out_dir))
-        ctx.report(0.9, "exports")
+        ctx.report(0.95, "exports")
         write_exports(ctx.out_dir, views, masks, depths, planes)
+        if layout is not None:
+            for name, found in layout.views.items():
+                save_layout(
+                    ctx.out_dir,
+                    ViewLayoutMaps(name, found.depth.depth, found.depth.confidence, found.orientation.labels),
+                )
+            export.write_layout_pictures(Path(ctx.out_dir) / PLANES_DIR, {v.name: v for v in views}, layout, depths)
         save_index(ctx.out_dir, unit_scale, entries)
         fitted = [p for p in planes.planes if p.fitted]
         return {
@@ -58,5 +82,6 @@ class PlanesStage:
             "plane_pixel_fraction": round(
                 float(np.mean([(d.source == DepthSource.PLANE).mean() for d in depths.values()])), 4
             ),
+            "layout": None if layout is None else layout_summary(layout),
             "views": entries,
         }
