@@ -16,6 +16,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from g4splat_inpainter.backends.quiet import quiet_loading
 from g4splat_inpainter.backends.seva.cameras import camera_conditioning
 from g4splat_inpainter.backends.seva.config import SevaSampling
 from g4splat_inpainter.backends.seva.sampler import (
@@ -61,7 +62,8 @@ class SevaModels:
         self.dtype = runtime.torch_dtype()
         home = torch.device("cpu") if runtime.cpu_offload else self.device
         self.unet = unet.to(home, self.dtype).eval().requires_grad_(False)
-        self.vae = vae.to(home, self.dtype).eval().requires_grad_(False)
+        with quiet_loading():  # diffusers warns about casting a VAE that has no float32-only parts
+            self.vae = vae.to(home, self.dtype).eval().requires_grad_(False)
         self.image_encoder = image_encoder.to(home, self.dtype).eval().requires_grad_(False)
         if runtime.vae_tiling:
             self.vae.enable_tiling()
