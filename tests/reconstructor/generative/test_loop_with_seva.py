@@ -12,8 +12,9 @@ import pytest
 from g4splat.cli import main
 from g4splat.generative import files
 from g4splat.generative.report import REPORT_FILE
-from g4splat.inpaint.client import InpaintClient, InProcessTransport, using_inpaint_client
-from g4splat.pipeline.manifest import Manifest
+from g4splat.inpaint import client as inpaint_client
+from g4splat.inpaint.client import InpaintClient, InProcessTransport
+from g4splat.job.manifest import Manifest
 
 pytestmark = pytest.mark.slow
 
@@ -42,7 +43,9 @@ def seva_run(tmp_path_factory):
     transport = RecordingTransport(weights)
     argv = ["run", "--input", str(room), "--out", str(out), "--method", "g4splat", "--preset", "test",
             "--inpainter", "seva", "--weights-dir", str(weights), "--quiet"]  # fmt: skip
-    with using_inpaint_client(InpaintClient(transport)):
+    with pytest.MonkeyPatch.context() as patch:
+        # `g4splat run` sends through the recording transport (its in-process client's).
+        patch.setattr(inpaint_client, "in_process_client", lambda *args, **kwargs: InpaintClient(transport))
         assert main(argv) == 0
     return out, transport
 

@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 
 from g4splat.bench._output import emit
-from g4splat.bench.recon import DEFAULT_SCENES, ensure_scene, parse_scenes
+from g4splat.bench.recon import DEFAULT_SCENES, add_split_argument, ensure_split_scene, parse_scenes, split_suffix
+from g4splat.core.errors import UserError
 from g4splat.depth_init.config import DepthBackendKind
-from g4splat.errors import UserError
 
 DEFAULT_BACKENDS = "mvs,depth_anything_v2"
 
@@ -37,6 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--views", type=int, help="training views (default: the scene's split.json, 5)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the stages (default 0)")
     parser.add_argument("--work", type=Path, default=Path("out/bench_depth"), help="scenes and runs folder")
+    add_split_argument(parser)
     parser.set_defaults(func=run)
 
 
@@ -83,6 +84,9 @@ def nearest_at_size(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return nearest_resample(values, shape[1], shape[0])
 
 
+SUPERVISING_SOURCES = ("PLANE", "CHART", "INITIAL", "LAYOUT")
+
+
 def _within(depth: np.ndarray | None, mask: np.ndarray) -> np.ndarray | None:
     return None if depth is None else np.where(mask, depth, np.nan)
 
@@ -111,7 +115,9 @@ def view_errors(
         'chart_filled', 'plane_aware_measured', 'plane_aware_filled', 'plane_aware_supervised'}:
         each AbsRel, delta < 1.25 (%) and ground-truth coverage, or None when nothing is
         comparable. `chart_measured` is what supervises the `matcha` rows and
-        `plane_aware_supervised` (every source but FILLED) what supervises the `pm` rows.
+        `plane_aware_supervised` (every source but FILLED) what supervises the `pm` rows, and
+        `plane_aware_<source>` splits it by where each pixel came from (plane, chart, initial,
+        layout); their `gt_coverage` is the share of the view's pixels each supervises.
     """
     from g4splat.planes.plane_depth import DepthSource
 
@@ -120,7 +126,8 @@ def view_errors(
     chart_full = _at_size(chart, shape) if chart is not None else None
     plane_full = _at_size(plane_aware, shape) if plane_aware is not None else None
     measured_full = nearest_at_size(measured, shape).astype(bool) if measured is not None else None
-    supervised = nearest_at_size(source, shape) != DepthSource.FILLED if source is not None else None
+    source_full = nearest_at_size(source, shape) if source is not None else None
+    supervised = source_full != DepthSource.FILLED if source_full is not None else None
 
     def score(depth: np.ndarray | None) -> dict[str, float] | None:
         return _metrics(depth, gt) if depth is not None else None
@@ -139,6 +146,10 @@ def view_errors(
         "plane_aware_measured": split(plane_full, measured_full),
         "plane_aware_filled": split(plane_full, None if measured_full is None else ~measured_full),
         "plane_aware_supervised": split(plane_full, supervised),
+        **{
+            f"plane_aware_{kind.name.lower()}": split(plane_full, None if source_full is None else source_full == kind)
+            for kind in (DepthSource[name] for name in SUPERVISING_SOURCES)
+        },
     }
 
 
@@ -154,13 +165,19 @@ def run_front_end(scene: Path, out: Path, backend: DepthBackendKind, args: argpa
     """Run the pm stages up to planes; returns the manifest."""
     from g4splat_shared.enums import Method, Preset
 
-    from g4splat.pipeline.cli_progress import TqdmProgress
-    from g4splat.pipeline.context import JobContext
-    from g4splat.pipeline.methods import stages_for
-    from g4splat.pipeline.reconstruct import job_config
-    from g4splat.pipeline.runner import run_stages
+    from g4splat.core.settings import Settings
+    from g4splat.job.context import JobContext
+    from g4splat.job.progress_bar import TqdmProgress
+    from g4splat.job.runner import run_stages
+    from g4splat.methods.reconstruct import job_config
+    from g4splat.methods.registry import stages_for
 
-    config = job_config(Preset(args.preset), views=args.views, overrides={"depth_init": {"backend": backend.value}})
+    config = job_config(
+        Preset(args.preset),
+        views=args.views,
+        overrides={"depth_init": {"backend": backend.value}},
+        weights_dir=Settings().configured_weights_dir(),
+    )
     stages = stages_for(Method.PM)
     names = [s.name for s in stages]
     ctx = JobContext(
@@ -179,15 +196,16 @@ def backend_absent(backend: DepthBackendKind, preset: str) -> str | None:
     """Why `backend` cannot run here, or None when it can."""
     from g4splat_shared.enums import Preset
 
+    from g4splat.core.settings import Settings
     from g4splat.depth_init.depth_anything import WEIGHTS_SUBDIR, weights_folder
-    from g4splat.depth_init.select import WEIGHTS_ENV, configured_weights_dir
-    from g4splat.pipeline.reconstruct import job_config
+    from g4splat.depth_init.select import configured_weights_dir
+    from g4splat.methods.reconstruct import job_config
 
     if backend is not DepthBackendKind.DEPTH_ANYTHING_V2:
         return None
-    weights = configured_weights_dir(job_config(Preset(preset)).depth_init)
+    weights = configured_weights_dir(job_config(Preset(preset), weights_dir=Settings().configured_weights_dir()).depth_init)
     if weights_folder(weights) is None:
-        return f"no weights at {weights / WEIGHTS_SUBDIR if weights else '$' + WEIGHTS_ENV + '/' + WEIGHTS_SUBDIR}"
+        return f"no weights at {weights / WEIGHTS_SUBDIR if weights else '$G4SPLAT_WEIGHTS_DIR/' + WEIGHTS_SUBDIR}"
     return None
 
 
@@ -199,7 +217,8 @@ def scene_backend_result(scene: Path, out: Path, manifest: Any, sheet: Path | No
     from g4splat.charts.chart_set import ChartSet
     from g4splat.depth_init.backend import DepthKind
     from g4splat.depth_init.files import InitialDepths
-    from g4splat.planes.files import load_plane_depths, planes_published
+    from g4splat.job.layout import planes_published
+    from g4splat.planes.files import load_plane_depths
     from g4splat.poses.views import PosedViews
 
     gt_scene = load_scene(scene)
@@ -255,7 +274,7 @@ def run(args: argparse.Namespace) -> int:
     results = []
     for kind, seed in scenes:
         label = f"{kind}:{seed}"
-        scene = ensure_scene(args.work / "scenes" / f"{kind}-{seed}", kind, seed)
+        scene = ensure_split_scene(args.work, kind, seed, args.split)
         for backend in backends:
             absent = backend_absent(backend, args.preset)
             if absent:
@@ -263,11 +282,19 @@ def run(args: argparse.Namespace) -> int:
                 continue
             print(f"bench depth: {label} {backend.value}", file=sys.stderr, flush=True)
             views = f"-v{args.views}" if args.views else ""
-            out = args.work / "runs" / f"{kind}-{seed}-{backend.value}-{args.preset}{views}-s{args.seed}"
+            split = split_suffix(args.split)
+            out = args.work / "runs" / f"{kind}-{seed}{split}-{backend.value}-{args.preset}{views}-s{args.seed}"
             manifest = run_front_end(scene, out, backend, args)
             sheet = args.work / "sheets" / f"{out.name}.png"
             results.append(
                 {"scene": label, "backend": backend.value, **scene_backend_result(scene, out, manifest, sheet)}
             )
-    emit("depth", results, preset=args.preset, views=args.views or 5, backends=[b.value for b in backends])
+    emit(
+        "depth",
+        results,
+        preset=args.preset,
+        views=args.views or 5,
+        split=args.split,
+        backends=[b.value for b in backends],
+    )
     return 0
