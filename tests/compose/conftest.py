@@ -15,7 +15,6 @@ from harness import TEST_KEYS, ComposeProject, Engine, EngineUnavailable
 from uploads import Uploads, make_uploads
 
 
-
 @pytest.fixture(scope="session")
 def engine(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Engine]:
     try:

@@ -96,7 +96,7 @@ class Engine:
     @classmethod
     def ensure(cls, workdir: Path) -> Engine:
         workdir.mkdir(parents=True, exist_ok=True)
-        missing = [pkg for pkg, program in zip(APT_PACKAGES, ("dockerd", "docker-compose", "debootstrap"))
+        missing = [pkg for pkg, program in zip(APT_PACKAGES, ("dockerd", "docker-compose", "debootstrap"), strict=True)
                    if shutil.which(program) is None]
         if missing:
             _apt_install(missing)

@@ -28,8 +28,9 @@ import httpx
 sys.path[:0] = [str(Path(__file__).resolve().parent), str(Path(__file__).resolve().parents[1])]
 
 from harness import TEST_KEYS, ComposeProject, Engine  # noqa: E402
-from integration.service_client import FINAL, EventFollower, mid_job  # noqa: E402
 from uploads import make_uploads  # noqa: E402
+
+from integration.service_client import FINAL, EventFollower, mid_job  # noqa: E402
 
 HEADERS = {"Authorization": f"Bearer {TEST_KEYS['alice']}"}
 
@@ -133,7 +134,7 @@ def run_soak(project: ComposeProject, scene_zip: Path, jobs: int = 20, workers: 
     for follower in followers:
         follower._thread.join(timeout=5)
     finished = _finished_attempts(project, ids)
-    for job_id, follower in zip(ids, followers):
+    for job_id, follower in zip(ids, followers, strict=True):
         job = status.get(job_id, {"status": "unknown"})
         report.attempts[job_id] = job.get("attempts", 0)
         if job["status"] == "succeeded":

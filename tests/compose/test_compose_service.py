@@ -13,6 +13,7 @@ import time
 import httpx
 import pytest
 from harness import TEST_KEYS as KEYS
+
 from integration.api_fuzz import assert_clean, run_schemathesis
 from integration.mesh_files import glb_counts, ply_counts
 from integration.service_client import (

@@ -8,10 +8,9 @@ from __future__ import annotations
 
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-
-import redis
 from typing import Any
 
+import redis
 from fastapi import Depends, FastAPI
 from g4splat_shared.artifact_store import JobStore
 

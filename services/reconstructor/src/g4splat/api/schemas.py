@@ -5,10 +5,10 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
+from fastapi import UploadFile
 from g4splat_shared.artifact_store import ARTIFACT_ARCHIVES
 from g4splat_shared.enums import InpainterBackend, Method, Preset
 from g4splat_shared.jobs import InputKind, JobError, JobRecord, JobStatus, StageTiming
-from fastapi import UploadFile
 from pydantic import BaseModel, ConfigDict, Field
 from pydantic.json_schema import SkipJsonSchema
 

@@ -101,8 +101,8 @@ def _submit(
 def _require_single_view_inpainter(options: JobCreate) -> None:
     """A one-photo job needs a backend that generates the views around it (422 otherwise)."""
     from g4splat.core.errors import UserError
-    from g4splat.job.context import DEFAULT_INPAINTER
     from g4splat.ingest.single_view.generate import require_single_view_backend
+    from g4splat.job.context import DEFAULT_INPAINTER
 
     try:
         require_single_view_backend(options.inpainter or DEFAULT_INPAINTER)
