@@ -9,7 +9,7 @@ from fixtures import box_room
 from g4splat_shared.enums import Preset
 
 from g4splat.bench._observed_limit import observed_limit_run
-from g4splat.pipeline.reconstruct import job_config
+from g4splat.methods.reconstruct import job_config
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +33,7 @@ def test_fused_true_depth_is_close_to_the_room_and_sees_part_of_it(scene, tmp_pa
 def test_a_scene_without_true_depth_is_refused(scene, tmp_path):
     import shutil
 
-    from g4splat.errors import UserError
+    from g4splat.core.errors import UserError
 
     copy = tmp_path / "copy"
     shutil.copytree(scene, copy)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

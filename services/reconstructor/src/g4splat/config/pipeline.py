@@ -13,7 +13,7 @@ from g4splat.mesh.config import MeshConfig
 from g4splat.planes.config import PlanesConfig
 from g4splat.poses.config import PosesConfig
 from g4splat.render.raster_config import RasterConfig
-from g4splat.single_view.config import SingleViewConfig
+from g4splat.ingest.single_view.config import SingleViewConfig
 from g4splat.train.config import TrainConfig
 
 

@@ -1,14 +1,16 @@
 """Plane offsets of one view's layout from the rest of the scene, and the ray-cast depth.
 
 Floor and ceiling are horizontal planes up . X = h whose heights come from the scene (global
-planes, or camera heights). A vertical piece (a superpixel labelled wall) is a plane with the
-frame axis a as normal, a_n . X = o; its offset comes from where it touches the floor (the
+planes, or camera heights). A vertical piece (a connected area of one wall label, cut by the
+superpixels) is a plane with the frame axis a as normal, a_n . X = o; its offset comes from where it touches the floor (the
 lowest pixel of each of its columns, when the pixel below is floor, lies on both planes) or
 the ceiling (the highest pixel, when the pixel above is ceiling): those pixels' rays meet the
 horizontal plane at points X, and o is the median of a_n . X. This places room walls and the
 fronts of furniture standing on the floor alike. An offset within `snap_distance` of a global
-plane with the same normal takes that plane's offset. Pieces with no contact take the offset of
-the same-orientation neighbour they share the longest border with, or stay without depth.
+plane with the same normal takes that plane's offset. Pieces with too few contacts of their own take
+the offset of the whole connected area of their orientation, or stay without depth; under the
+ceiling a piece is part of its wall, and floor areas cut off from the image's bottom edge (table
+tops) place no wall. Depth beyond the room's box (floor, ceiling, outermost walls) is dropped.
 With no ceiling height given, walls that have a floor contact give one at their ceiling contact.
 """
 
@@ -226,18 +228,6 @@ def _robust(values: np.ndarray) -> tuple[float, float]:
     med = float(np.median(values))
     return med, float(np.median(np.abs(values - med)))
 
-
-
-def _border_lengths(regions: np.ndarray) -> dict[tuple[int, int], int]:
-    pairs: dict[tuple[int, int], int] = {}
-    for a, b in ((regions[:, :-1], regions[:, 1:]), (regions[:-1], regions[1:])):
-        diff = a != b
-        lo = np.minimum(a[diff], b[diff])
-        hi = np.maximum(a[diff], b[diff])
-        keys, counts = np.unique(np.stack([lo, hi], axis=1), axis=0, return_counts=True)
-        for (x, y), c in zip(keys.tolist(), counts.tolist()):
-            pairs[(x, y)] = pairs.get((x, y), 0) + c
-    return pairs
 
 
 def layout_depth(

@@ -21,9 +21,9 @@ import numpy as np
 
 from g4splat.layout.config import LayoutConfig
 from g4splat.layout.manhattan import ManhattanFrame, SegmentView, estimate_manhattan_frame
+from g4splat.layout.orientation import Orientation
 from g4splat.layout.room_depth import RoomHeights, SnapPlane
 from g4splat.layout.segments import Segments
-from g4splat.layout.orientation import Orientation
 from g4splat.layout.view_layout import ViewLayout, ViewOrientation, view_layout, view_orientation, view_segments
 from g4splat.planes.config import PlanesConfig
 from g4splat.planes.plane_depth import DepthSource, PlaneAwareDepth
