@@ -72,6 +72,11 @@ export function jobPage(root, id, params, navigate) {
   let views = null;
   let disposed = false;
   let resultsShown = false;
+  const defaults = {};
+  getJSON('/v1/options').then((o) => {
+    defaults.inpainter = o.default_inpainter;
+    if (job) showJob();
+  }, () => {});
   const state = { camera: params.get('camera'), layer: params.get('layer') === 'splats' ? 'splats' : 'mesh' };
 
   const title = h('h1', { id: 'job-title' }, 'Job ', h('code', {}, id.slice(0, 8)));
@@ -139,7 +144,7 @@ export function jobPage(root, id, params, navigate) {
       ['Preset', job.preset],
       ['Seed', job.seed],
       ['Views', job.views ?? 'all'],
-      ['Inpainter', job.inpainter ?? 'pipeline default'],
+      ['Inpainter', job.inpainter ?? `${defaults.inpainter || 'pipeline'} (default)`],
       ['Input', `${input.kind}${input.images ? `, ${input.images} images` : ''}, ${bytes(input.bytes)}${input.posed ? ', posed' : ''}`],
       ['Created', h('time', { datetime: job.created_at, title: job.created_at }, age(job.created_at))],
       ['Attempts', job.attempts],
@@ -190,18 +195,29 @@ export function jobPage(root, id, params, navigate) {
     log.scrollTop = log.scrollHeight;
   }
 
-  let refreshing = null;
-  function refresh() {
-    if (refreshing) return refreshing;
-    refreshing = getJSON(`/v1/jobs/${id}`)
-      .then((fresh) => {
+  // One read of the job at a time; a request made meanwhile reads again once it is done, so
+  // the last read always starts after the last event.
+  let reading = false;
+  let readAgain = false;
+  async function refresh() {
+    if (reading) {
+      readAgain = true;
+      return;
+    }
+    reading = true;
+    do {
+      readAgain = false;
+      try {
+        const fresh = await getJSON(`/v1/jobs/${id}`);
         if (disposed) return;
         job = fresh;
+        replace(pageError);
         showJob();
-      })
-      .catch((err) => !disposed && replace(pageError, errorBox(err)))
-      .finally(() => (refreshing = null));
-    return refreshing;
+      } catch (err) {
+        if (!disposed) replace(pageError, errorBox(err));
+      }
+    } while (readAgain && !disposed);
+    reading = false;
   }
 
   const modeBadge = h('span', { class: 'badge mode', id: 'live-mode' });
@@ -210,13 +226,13 @@ export function jobPage(root, id, params, navigate) {
     live = followJob(id, {
       onEvent(type, data) {
         logEvent(type, data);
-        if (type === 'stage_progress' && job) {
+        if (job) {
           job.progress = data.progress ?? job.progress;
           job.stage = data.stage || job.stage;
+          job.status = data.status || job.status;
           showJob();
-        } else {
-          refresh();
         }
+        if (type !== 'stage_progress') refresh();
       },
       onJob(fresh) {
         job = fresh;

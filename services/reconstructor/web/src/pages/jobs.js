@@ -70,10 +70,19 @@ export function homePage(root, params, navigate) {
   }
 
   function show() {
+    // Rows are rebuilt on every event: keep the keyboard focus on the same control.
+    const focused = document.activeElement;
+    const focusedRow = focused && listBody.contains(focused) ? focused.closest('[data-job]') : null;
+    const focusKey = focusedRow ? [focusedRow.dataset.job, focused.textContent] : null;
     if (!jobs.length) {
       replace(listBody, h('p', { class: 'muted' }, offset ? 'No jobs on this page.' : 'No jobs yet: submit photos above.'));
     } else {
       replace(listBody, jobs.map(row));
+    }
+    if (focusKey) {
+      const again = listBody.querySelector(`[data-job="${focusKey[0]}"]`);
+      const control = again && [...again.querySelectorAll('a, button')].find((el) => el.textContent === focusKey[1]);
+      if (control) control.focus();
     }
     replace(
       pager,

@@ -29,7 +29,7 @@ export function submitForm(onCreated) {
   const fileList = h('ul', { class: 'file-list', 'aria-label': 'Chosen files' });
   const input = h('input', { type: 'file', id: 'files', name: 'files', multiple: true, accept: ACCEPT, class: 'visually-hidden' });
   const options = h('div', { class: 'options' }, h('p', { class: 'muted' }, 'Loading the server\u2019s options\u2026'));
-  const submit = h('button', { type: 'submit', class: 'primary', disabled: true }, 'Reconstruct');
+  const submit = h('button', { type: 'submit', id: 'submit-job', class: 'primary', disabled: true }, 'Reconstruct');
   const drop = h(
     'label',
     { for: 'files', class: 'dropzone', id: 'dropzone' },
