@@ -3,8 +3,9 @@
 One stack with API keys for alice and bob. Through the page, alice is refused a file that is
 no image (in the API's words), uploads a scene zip and watches its progress move while the API
 restarts under the page's events stream, sees the mesh drawn (not a blank canvas), looks
-through a training camera (the picture changes), reloads (the URL keeps the camera), follows a
-job that fails (its error shows); bob cannot reach alice's job. Screenshots of each page go to
+through training cameras by keyboard and mouse (the picture changes), loads the splats, reloads
+(the URL keeps the camera), follows a job that fails (its error shows) and deletes it after a
+confirmation; bob cannot reach alice's job. Screenshots of each page go to
 $G4SPLAT_WEB_SCREENSHOTS (scripts/web_screenshots.sh: docs/web/).
 """
 
@@ -144,6 +145,23 @@ def test_the_web_app_in_a_real_browser(service_processes, scene_zip, tmp_path):
         assert pixel_std(through_camera) > MIN_CANVAS_STD
         assert f"camera={camera}" in page.url
 
+        # A mouse click on another camera moves the view again.
+        other = page.locator(f".thumb:not([data-camera='{camera}'])").first
+        other.click()
+        expect(other).to_have_attribute("aria-pressed", "true")
+        page.wait_for_timeout(1000)
+        assert mean_abs_difference(_stage_screenshot(page), through_camera) > MIN_VIEW_CHANGE
+        page.locator(f".thumb[data-camera='{camera}']").click()
+        page.wait_for_timeout(1000)
+
+        # The splats load into the same viewer.
+        page.click("button[data-layer=splats]")
+        page.wait_for_selector("#viewer-stage[data-layer=splats]", timeout=120_000)
+        assert int(page.get_attribute("#viewer-stage", "data-splats")) > 0
+        assert "layer=splats" in page.url
+        page.click("button[data-layer=mesh]")
+        page.wait_for_selector("#viewer-stage[data-layer=mesh]")
+
         # A reload keeps the chosen camera (the URL holds it).
         page.reload()
         assert page.input_value("#api-key") == ALICE
@@ -170,10 +188,13 @@ def test_the_web_app_in_a_real_browser(service_processes, scene_zip, tmp_path):
         page.set_viewport_size({"width": 1280, "height": 900})
         page.screenshot(path=str(shots / "jobs.jpg"), full_page=True, quality=80)
 
-        # A job that fails (one photo cannot be posed) shows its error as the record words it.
-        one_photo = tmp_path / "one.png"
-        Image.fromarray(np.random.default_rng(0).integers(0, 256, (120, 160, 3), dtype=np.uint8)).save(one_photo)
-        page.set_input_files("#files", str(one_photo))
+        # A job that fails (two photos of noise cannot be posed) shows its error as the record words it.
+        noise = []
+        for seed in (0, 1):
+            noise.append(tmp_path / f"noise_{seed}.png")
+            pixels = np.random.default_rng(seed).integers(0, 256, (120, 160, 3), dtype=np.uint8)
+            Image.fromarray(pixels).save(noise[-1])
+        page.set_input_files("#files", [str(p) for p in noise])
         page.click("#submit-job")
         page.wait_for_url("**/#/jobs/*", timeout=60_000)
         failed_id = page.url.rsplit("/", 1)[-1]
@@ -181,6 +202,18 @@ def test_the_web_app_in_a_real_browser(service_processes, scene_zip, tmp_path):
         failed = httpx.get(f"{service.api_url}/v1/jobs/{failed_id}", headers={"Authorization": f"Bearer {ALICE}"}).json()
         expect(page.locator("section .error").first).to_contain_text(failed["error"]["message"])
         page.screenshot(path=str(shots / "job-failed.jpg"), full_page=True, quality=80)
+
+        # Deleting asks first; "Keep it" keeps the job, confirming removes it from the list.
+        page.goto(f"{service.api_url}/#/")
+        row = page.locator(f"[data-job='{failed_id}']")
+        row.get_by_role("button", name="Delete").click()
+        page.locator("dialog.confirm").get_by_role("button", name="Keep it").click()
+        expect(row).to_be_visible()
+        row.get_by_role("button", name="Delete").click()
+        page.locator("dialog.confirm").get_by_role("button", name="Delete job").click()
+        expect(row).to_have_count(0)
+        gone = httpx.get(f"{service.api_url}/v1/jobs/{failed_id}", headers={"Authorization": f"Bearer {ALICE}"})
+        assert gone.status_code == 404
 
         # Bob, in his own session, cannot reach alice's job.
         bob = browser.new_page(viewport={"width": 1280, "height": 900})

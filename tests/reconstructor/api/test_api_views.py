@@ -131,3 +131,13 @@ def test_the_web_app_is_served_at_the_root(client: TestClient):
     assert "cdn" not in page.text.lower() and "http" not in page.text.replace("http-equiv", "")
     missing = client.get("/v1/no-such-route")
     assert missing.status_code == 404 and missing.json()["error"]["code"] == "not_found"
+
+
+def test_photos_of_a_video_job_come_from_the_ingested_frames(client: TestClient, store: JobStore):
+    job_id = client.post("/v1/jobs", files=files_field(("a.png", image_bytes()))).json()["id"]
+    frames = store.out_dir(job_id) / "work" / "ingest" / "scene" / "images"
+    frames.mkdir(parents=True)
+    (frames / "frame_0003.png").write_bytes(image_bytes(seed=8))
+    write_cameras(store.out_dir(job_id) / "cameras", [_camera("frame_0003.png", (2.0, 0.0, 1.0))])
+    [view] = client.get(f"/v1/jobs/{job_id}/views").json()["cameras"]
+    assert client.get(view["image_url"]).content == image_bytes(seed=8)
