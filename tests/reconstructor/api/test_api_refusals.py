@@ -35,7 +35,7 @@ def _bomb_zip() -> bytes:
 NOT_A_VIDEO = b"\x00\x00\x00\x18ftypisom\x00\x00\x02\x00isomiso2" + bytes(range(256)) * 8
 
 REFUSALS = {
-    "no files": (dict(data={"method": "2dgs"}), 400, "empty_upload"),
+    "no files": (dict(data={"method": "2dgs"}), 422, "invalid_request"),
     "empty file": (dict(files=files_field(("a.png", b""))), 400, "empty_file"),
     "text named .jpg": (dict(files=files_field(("a.jpg", b"just some text, not a picture"))), 415, "unsupported_media_type"),
     "corrupt png": (dict(files=files_field(("a.png", b"\x89PNG\r\n\x1a\n" + b"garbage" * 20))), 422, "corrupt_image"),
@@ -53,14 +53,16 @@ REFUSALS = {
     "zip with bad split.json": (dict(files=files_field(("s.zip", zip_bytes({"images/a.png": image_bytes(), "split.json": b"{nope"})))), 422, "invalid_scene_file"),
     "not a zip after all": (dict(files=files_field(("s.zip", b"PK\x03\x04" + b"\x00" * 64))), 422, "corrupt_zip"),
     "video without frames": (dict(files=files_field(("v.mp4", NOT_A_VIDEO))), 422, "undecodable_video"),
-    "unknown method": (dict(files=files_field(("a.png", image_bytes())), data={"method": "nerf"}), 422, "invalid_request"),
-    "unknown preset": (dict(files=files_field(("a.png", image_bytes())), data={"preset": "huge"}), 422, "invalid_request"),
-    "negative views": (dict(files=files_field(("a.png", image_bytes())), data={"views": "0"}), 422, "invalid_request"),
-    "unknown method in json": (dict(files=files_field(("a.png", image_bytes())), data={"options": json.dumps({"method": "nerf"})}), 422, "invalid_options"),
-    "unknown option in json": (dict(files=files_field(("a.png", image_bytes())), data={"options": json.dumps({"metod": "2dgs"})}), 422, "unknown_field"),
-    "options not json": (dict(files=files_field(("a.png", image_bytes())), data={"options": "{method: 2dgs"}), 422, "invalid_options"),
-    "options and fields": (dict(files=files_field(("a.png", image_bytes())), data={"options": "{}", "seed": "3"}), 422, "conflicting_options"),
-    "unknown form field": (dict(files=files_field(("a.png", image_bytes())), data={"metod": "2dgs"}), 422, "unknown_field"),
+    "unknown method": (dict(files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1))), data={"method": "nerf"}), 422, "invalid_request"),
+    "unknown preset": (dict(files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1))), data={"preset": "huge"}), 422, "invalid_request"),
+    "negative views": (dict(files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1))), data={"views": "0"}), 422, "invalid_request"),
+    "unknown method in json": (dict(files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1))), data={"options": json.dumps({"method": "nerf"})}), 422, "invalid_options"),
+    "unknown option in json": (dict(files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1))), data={"options": json.dumps({"metod": "2dgs"})}), 422, "unknown_field"),
+    "options not json": (dict(files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1))), data={"options": "{method: 2dgs"}), 422, "invalid_options"),
+    "options and fields": (dict(files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1))), data={"options": "{}", "seed": "3"}), 422, "conflicting_options"),
+    "one photo without a diffusion inpainter": (dict(files=files_field(("a.png", image_bytes()))), 422, "single_view_needs_diffusion"),
+    "one photo in a zip with the opencv inpainter": (dict(files=files_field(("s.zip", zip_bytes({"a.png": image_bytes()}))), data={"inpainter": "opencv"}), 422, "single_view_needs_diffusion"),
+    "unknown form field": (dict(files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1))), data={"metod": "2dgs"}), 422, "unknown_field"),
 }
 
 
