@@ -134,7 +134,7 @@ def test_the_web_app_is_served_at_the_root(client: TestClient):
 
 
 def test_photos_of_a_video_job_come_from_the_ingested_frames(client: TestClient, store: JobStore):
-    job_id = client.post("/v1/jobs", files=files_field(("a.png", image_bytes()))).json()["id"]
+    job_id = client.post("/v1/jobs", files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1)))).json()["id"]
     frames = store.out_dir(job_id) / "work" / "ingest" / "scene" / "images"
     frames.mkdir(parents=True)
     (frames / "frame_0003.png").write_bytes(image_bytes(seed=8))
