@@ -27,7 +27,7 @@ MIN_CANVAS_STD = 8.0
 # Mean absolute change per pixel value (0-255) when the viewer moves to another camera.
 MIN_VIEW_CHANGE = 3.0
 # A --preset test job takes under a minute on an idle laptop; a shared CI machine can be 5x slower.
-JOB_TIMEOUT_MS = 480_000
+JOB_TIMEOUT_MS = 600_000
 TRACK_PROGRESS = """() => {
   window.__progress = [];
   window.__modes = [];
@@ -128,6 +128,8 @@ def test_the_web_app_in_a_real_browser(service_processes, scene_zip, tmp_path):
         overview = _stage_screenshot(page)
         assert pixel_std(overview) > MIN_CANVAS_STD
         page.screenshot(path=str(shots / "job.jpg"), full_page=True, quality=80)
+        for artifact in ("mesh.glb", "mesh.ply", "splats_3dgs.ply"):
+            expect(page.locator("#downloads")).to_contain_text(f"Download {artifact}")
 
         # Keyboard: Tab reaches a camera of the strip; Enter looks through it.
         page.focus("#fit-view")
@@ -169,8 +171,6 @@ def test_the_web_app_in_a_real_browser(service_processes, scene_zip, tmp_path):
         expect(page.locator(f".thumb[data-camera='{camera}']")).to_have_attribute("aria-pressed", "true")
         page.wait_for_timeout(1000)
         assert mean_abs_difference(_stage_screenshot(page), through_camera) < MIN_VIEW_CHANGE
-        for artifact in ("mesh.glb", "mesh.ply", "splats_3dgs.ply"):
-            expect(page.locator("#downloads")).to_contain_text(f"Download {artifact}")
         with page.expect_download() as got:
             page.get_by_role("button", name="Download mesh.glb").click()
         assert got.value.suggested_filename == "mesh.glb"

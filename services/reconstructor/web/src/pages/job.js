@@ -176,6 +176,11 @@ export function jobPage(root, id, params, navigate) {
       resultsShown = true;
       showResults();
     }
+    const listed = job.artifacts.map((a) => `${a.name}:${a.sha256}`).join(' ');
+    if (resultsShown && listed !== downloadsListed) {
+      downloadsListed = listed;
+      replace(downloadList, downloadItems());
+    }
   }
 
   function logEvent(type, data) {
@@ -226,10 +231,10 @@ export function jobPage(root, id, params, navigate) {
     live = followJob(id, {
       onEvent(type, data) {
         logEvent(type, data);
+        // Progress shows at once; a status change waits for the record (its artifacts, its error).
         if (job) {
           job.progress = data.progress ?? job.progress;
           job.stage = data.stage || job.stage;
-          job.status = data.status || job.status;
           showJob();
         }
         if (type !== 'stage_progress') refresh();
@@ -248,26 +253,28 @@ export function jobPage(root, id, params, navigate) {
 
   // Results ---------------------------------------------------------------------------------
 
+  const downloadList = h('ul', { class: 'downloads' });
+  let downloadsListed = null;
   function downloads() {
     return h(
       'section',
       { class: 'card', 'aria-labelledby': 'downloads-title', id: 'downloads' },
       h('h2', { id: 'downloads-title' }, 'Downloads'),
+      downloadList,
+    );
+  }
+
+  function downloadItems() {
+    return job.artifacts.map((a) =>
       h(
-        'ul',
-        { class: 'downloads' },
-        job.artifacts.map((a) =>
-          h(
-            'li',
-            {},
-            h('button', { type: 'button', onClick: (e) => {
-              const button = e.currentTarget;
-              button.disabled = true;
-              download(a.url, a.name).catch((err) => replace(pageError, errorBox(err))).finally(() => (button.disabled = false));
-            } }, `Download ${a.name}`),
-            h('span', { class: 'muted' }, a.size !== null ? bytes(a.size) : 'zip, built on request'),
-          ),
-        ),
+        'li',
+        {},
+        h('button', { type: 'button', onClick: (e) => {
+          const button = e.currentTarget;
+          button.disabled = true;
+          download(a.url, a.name).catch((err) => replace(pageError, errorBox(err))).finally(() => (button.disabled = false));
+        } }, `Download ${a.name}`),
+        h('span', { class: 'muted' }, a.size !== null ? bytes(a.size) : 'zip, built on request'),
       ),
     );
   }
