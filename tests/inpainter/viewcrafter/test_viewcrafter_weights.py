@@ -117,3 +117,49 @@ def test_a_safetensors_conversion_is_preferred_and_loads(tiny, tmp_path):
     assert check_weights(folder) == []
     loaded = read_state_dict(folder / SAFETENSORS)
     assert all(torch.equal(loaded[k], state[k]) for k in state)
+
+
+def test_config_json_selects_a_variant_and_overrides_fields(tmp_path):
+    assert read_config(tmp_path).variant == "viewcrafter_25"
+    (tmp_path / "config.json").write_text('{"variant": "viewcrafter_25_512", "sampling": {"steps": 25}}')
+    config = read_config(tmp_path)
+    assert (config.frames, config.height, config.width) == (25, 320, 512)
+    assert config.schedule.base_scale == 0.7 and config.sampling.steps == 25 and config.sampling.guidance_rescale == 0.7
+    (tmp_path / "config.json").write_text('{"variant": "viewcrafter_16", "frames": 16, "width": 1001}')
+    with pytest.raises(ValueError, match="not a multiple of the latent factor 8"):
+        read_config(tmp_path)
+    assert VARIANTS["viewcrafter_16"].frames == 16
+    assert VARIANTS["viewcrafter_25_sparse"].checkpoint_file == "model_sparse.ckpt"
+
+
+def test_a_deepspeed_checkpoint_loads_as_the_reference_loader_reads_it(tiny, tmp_path):
+    folder = _copy(tiny, tmp_path / "viewcrafter", lambda sd: None)
+    # Copied out of the memory map: the file is overwritten below.
+    state = {k: v.clone() for k, v in read_state_dict(folder / "model.ckpt").items()}
+    torch.save({"module": {f"_forward_module.{k}": v for k, v in state.items()}}, folder / "model.ckpt")
+    assert check_weights(folder) == []
+    assert read_state_dict(folder / "model.ckpt").keys() == state.keys()
+
+
+def test_a_truncated_checkpoint_is_named_unreadable(tiny, tmp_path):
+    folder = _copy(tiny, tmp_path / "viewcrafter", lambda sd: None)
+    data = (folder / "model.ckpt").read_bytes()
+    (folder / "model.ckpt").write_bytes(data[: len(data) // 2])
+    (problem,) = check_weights(folder)
+    assert problem.startswith(f"{folder / 'model.ckpt'}: unreadable")
+
+
+def test_the_cli_names_a_renamed_tensor_and_exits_non_zero(tmp_path, capsys):
+    from g4splat.cli import main as g4splat_main
+
+    assert g4splat_main(["weights", "tiny", "--backend", "viewcrafter", "--out", str(tmp_path)]) == 0
+    assert g4splat_main(["weights", "check", "--backend", "viewcrafter", str(tmp_path)]) == 0
+    file = tmp_path / "viewcrafter" / "model.ckpt"
+    state = torch.load(file, weights_only=True)
+    state["state_dict"]["first_stage_model.quant_conv.bias_x"] = state["state_dict"].pop("first_stage_model.quant_conv.bias")
+    torch.save(state, file)
+    capsys.readouterr()
+    assert g4splat_main(["weights", "check", "--backend", "viewcrafter", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert f"{file}: missing tensor first_stage_model.quant_conv.bias" in err
+    assert f"{file}: unexpected tensor first_stage_model.quant_conv.bias_x" in err

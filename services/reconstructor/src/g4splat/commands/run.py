@@ -1,25 +1,17 @@
 """`g4splat run --input SCENE --out OUT ...`: reconstruct a scene (a thin CLI around
-`g4splat.pipeline.reconstruct.run_reconstruction`)."""
+`g4splat.methods.reconstruct.run_reconstruction`)."""
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from g4splat_shared.enums import InpainterBackend, Method, Preset
 
-from g4splat.errors import UserError
+from g4splat.core.errors import UserError
 from g4splat.render import RasterBackend
-
-if TYPE_CHECKING:
-    from g4splat.pipeline.manifest import Manifest
-
-WEIGHTS_ENV = "G4SPLAT_WEIGHTS_DIR"
-# Config sections whose models read `<weights_dir>/<model>/`.
-WEIGHTED_SECTIONS = ("depth_init", "planes", "eval")
 
 OUTPUTS = (
     "mesh.ply",
@@ -37,7 +29,7 @@ OUTPUTS = (
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from g4splat.pipeline.methods import available_methods, default_method
+    from g4splat.methods.registry import available_methods, default_method
 
     methods = ", ".join(m.value for m in available_methods())
     parser = subparsers.add_parser(
@@ -112,13 +104,16 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from g4splat.inpaint.client import local_inpaint_client
-    from g4splat.pipeline.reconstruct import default_device
+    from g4splat.core.settings import Settings
+    from g4splat.inpaint.client import in_process_client
+    from g4splat.job.context import SilentProgress
+    from g4splat.job.progress_bar import TqdmProgress
+    from g4splat.methods.reconstruct import default_device, run_reconstruction
 
     try:
         method = Method(args.method)
     except ValueError:
-        from g4splat.pipeline.methods import available_methods
+        from g4splat.methods.registry import available_methods
 
         names = ", ".join(m.value for m in available_methods())
         raise UserError(f"unknown method {args.method!r}; available: {names}", code="unknown_method") from None
@@ -131,12 +126,22 @@ def run(args: argparse.Namespace) -> int:
         if args.backend == RasterBackend.GSPLAT.value and default_device() != "cuda":
             raise UserError("--backend gsplat needs a CUDA GPU; use cpu or torch", code="no_gpu")
         overrides.setdefault("raster", {})["backend"] = args.backend
-    if args.weights_dir is not None:
-        for section in WEIGHTED_SECTIONS:
-            overrides.setdefault(section, {}).setdefault("weights_dir", str(args.weights_dir))
-    weights = args.weights_dir or (Path(os.environ[WEIGHTS_ENV]) if os.environ.get(WEIGHTS_ENV) else None)
-    with local_inpaint_client(weights, device=overrides.get("device") or default_device()):
-        manifest = _reconstruct(args, method, preset, overrides)
+    weights_dir = args.weights_dir or Settings().configured_weights_dir()
+    # Built for every method: a single photo needs it in ingest; it loads a backend only when asked.
+    inpaint_client = in_process_client(weights_dir, device=overrides.get("device") or default_device())
+    manifest = run_reconstruction(
+        args.input,
+        args.out,
+        method=method,
+        preset=preset,
+        seed=args.seed,
+        views=args.views,
+        inpainter=InpainterBackend(args.inpainter) if args.inpainter else None,
+        progress=SilentProgress() if args.quiet else TqdmProgress(),
+        overrides=overrides,
+        inpaint_client=inpaint_client,
+        weights_dir=weights_dir,
+    )
     out: Path = args.out
     seconds = sum(s.seconds or 0.0 for s in manifest.stages)
     if (out / "metrics.json").exists():
@@ -150,21 +155,3 @@ def run(args: argparse.Namespace) -> int:
     for note in manifest.notes:
         print(f"  note: {note}")
     return 0
-
-
-def _reconstruct(args: argparse.Namespace, method: Method, preset: Preset, overrides: dict[str, Any]) -> Manifest:
-    from g4splat.pipeline.cli_progress import TqdmProgress
-    from g4splat.pipeline.context import SilentProgress
-    from g4splat.pipeline.reconstruct import run_reconstruction
-
-    return run_reconstruction(
-        args.input,
-        args.out,
-        method=method,
-        preset=preset,
-        seed=args.seed,
-        views=args.views,
-        inpainter=InpainterBackend(args.inpainter) if args.inpainter else None,
-        progress=SilentProgress() if args.quiet else TqdmProgress(),
-        overrides=overrides,
-    )

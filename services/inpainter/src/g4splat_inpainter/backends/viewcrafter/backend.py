@@ -17,10 +17,10 @@ from g4splat_shared.enums import InpainterBackend
 from g4splat_shared.inpaint_protocol import InpaintImages, InpaintRequest
 
 from g4splat_inpainter.backends.base import BackendUnavailable, checked_weights_folder
+from g4splat_inpainter.backends.tiny_tokenizer import write_tokenizer
 from g4splat_inpainter.backends.viewcrafter.config import ViewCrafterConfig, preset, read_config
 from g4splat_inpainter.backends.viewcrafter.model import ViewCrafterModel, init_random
 from g4splat_inpainter.backends.viewcrafter.schedule import schedule_buffers
-from g4splat_inpainter.backends.see3d.weights import write_tokenizer
 from g4splat_inpainter.backends.viewcrafter.tokenizer import TOKENIZER_DIR, PromptTokenizer
 from g4splat_inpainter.backends.viewcrafter.video import clip_frames, plan_clips, to_target
 from g4splat_inpainter.backends.viewcrafter.weights import check_weights, checkpoint_file, read_state_dict
@@ -57,7 +57,10 @@ class Backend:
         path = checkpoint_file(folder, config)
         with torch.device("meta"):
             model = ViewCrafterModel(config)
-        model.load_state_dict(read_state_dict(path), strict=True, assign=True)
+        # Memory-mapped only when the weights are copied to a GPU: kept on the CPU they would
+        # read the file for the worker's lifetime.
+        mmap = runtime.on_cuda and not runtime.cpu_offload
+        model.load_state_dict(read_state_dict(path, mmap=mmap), strict=True, assign=True)
         self._install(model, PromptTokenizer(folder / TOKENIZER_DIR), runtime)
         log.info("viewcrafter %s loaded from %s on %s", config.variant, path, runtime.device)
 
@@ -80,7 +83,10 @@ class Backend:
         return backend
 
     def _install(self, model: ViewCrafterModel, tokenizer: PromptTokenizer, runtime: RuntimeOptions) -> None:
-        self.model = model.eval().to_runtime(runtime.device, runtime.torch_dtype())
+        if runtime.vae_tiling or runtime.memory_budget_gb is not None:
+            # Each clip is one forward of fixed size and the VAE already runs frame by frame.
+            log.info("viewcrafter: vae_tiling and memory_budget_gb do not apply (one fixed-size clip per forward)")
+        self.model = model.eval().to_runtime(runtime.device, runtime.torch_dtype(), offload=runtime.cpu_offload)
         self.tokenizer = tokenizer
         self.runtime = runtime
         self._text_cache = {}
@@ -88,9 +94,10 @@ class Backend:
     def _text_context(self, prompt: str) -> torch.Tensor:
         """[1, 77, context_dim] for `prompt`, computed once per prompt."""
         if prompt not in self._text_cache:
-            tokens = self.tokenizer([prompt]).to(self.model.betas.device)
-            with torch.no_grad():
-                self._text_cache[prompt] = self.model.cond_stage_model(tokens)
+            model = self.model
+            tokens = self.tokenizer([prompt]).to(model.execution_device)
+            with torch.no_grad(), model.running(model.cond_stage_model):
+                self._text_cache[prompt] = model.cond_stage_model(tokens)
         return self._text_cache[prompt]
 
     def inpaint(self, request: InpaintRequest, images: InpaintImages) -> list[np.ndarray]:

@@ -7,7 +7,7 @@ from g4splat_shared.enums import InpainterBackend, Method, Preset
 
 from g4splat.api.deps import SettingsDep
 from g4splat.api.schemas import MAX_SEED, MAX_VIEWS, JobCreate, OptionsPublic, UploadLimitsPublic
-from g4splat.pipeline.context import DEFAULT_INPAINTER
+from g4splat.job.context import DEFAULT_INPAINTER
 
 router = APIRouter(prefix="/v1", tags=["jobs"])
 
