@@ -6,14 +6,14 @@ import json
 
 import numpy as np
 import pytest
-from fastapi.testclient import TestClient
-
 from api_helpers import ALICE_KEY, BOB_KEY, auth, files_field, image_bytes
-from g4splat.api.routes.web import WEB_DIR
-from g4splat.export.cameras import GeneratedFrame, write_cameras
+from fastapi.testclient import TestClient
 from g4splat_shared.artifact_store import JobStore, describe_artifacts
 from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 from g4splat_shared.jobs import JobStatus
+
+from g4splat.api.routes.web import WEB_DIR
+from g4splat.export.cameras import GeneratedFrame, write_cameras
 
 
 def _camera(name: str, eye: tuple[float, float, float]) -> Camera:

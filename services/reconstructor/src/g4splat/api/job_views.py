@@ -143,7 +143,7 @@ def camera_views(job_dir: Path) -> list[CameraView]:
         file_paths = [str(f.get("file_path", "")) for f in json.load(fh).get("frames", [])]
     frames = read_transforms_json(path, skip_missing_images=False)
     views = []
-    for file_path, frame in zip(file_paths, frames):
+    for file_path, frame in zip(file_paths, frames, strict=False):
         name = frame.camera.name
         if file_path.startswith(GENERATED_PREFIX):
             found = image_path(job_dir, ImageCollection.GENERATED.value, name)
