@@ -69,6 +69,11 @@ services:
   # Built and run by test_compose_diffusion.py with `docker run` (its GPU reservation has no
   # device here); the machine's CPU torch wheel replaces PyPI's CUDA build.
   inpaint-see3d:
-    build: *test-build
+    build:
+      network: host
+      args:
+        BASE_IMAGE: ${G4_TEST_BASE_IMAGE}
+        # The local wheel is used either way; the reconstructor's value shares its cached layers.
+        TORCH_INDEX_URL: https://download.pytorch.org/whl/cpu
     image: ${G4_TEST_INPAINTER_IMAGE}
     network_mode: host
