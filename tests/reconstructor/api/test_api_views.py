@@ -6,14 +6,14 @@ import json
 
 import numpy as np
 import pytest
-from fastapi.testclient import TestClient
-
 from api_helpers import ALICE_KEY, BOB_KEY, auth, files_field, image_bytes
-from g4splat.api.routes.web import WEB_DIR
-from g4splat.export.cameras import GeneratedFrame, write_cameras
+from fastapi.testclient import TestClient
 from g4splat_shared.artifact_store import JobStore, describe_artifacts
 from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 from g4splat_shared.jobs import JobStatus
+
+from g4splat.api.routes.web import WEB_DIR
+from g4splat.export.cameras import GeneratedFrame, write_cameras
 
 
 def _camera(name: str, eye: tuple[float, float, float]) -> Camera:
@@ -131,3 +131,13 @@ def test_the_web_app_is_served_at_the_root(client: TestClient):
     assert "cdn" not in page.text.lower() and "http" not in page.text.replace("http-equiv", "")
     missing = client.get("/v1/no-such-route")
     assert missing.status_code == 404 and missing.json()["error"]["code"] == "not_found"
+
+
+def test_photos_of_a_video_job_come_from_the_ingested_frames(client: TestClient, store: JobStore):
+    job_id = client.post("/v1/jobs", files=files_field(("a.png", image_bytes()), ("b.png", image_bytes(seed=1)))).json()["id"]
+    frames = store.out_dir(job_id) / "work" / "ingest" / "scene" / "images"
+    frames.mkdir(parents=True)
+    (frames / "frame_0003.png").write_bytes(image_bytes(seed=8))
+    write_cameras(store.out_dir(job_id) / "cameras", [_camera("frame_0003.png", (2.0, 0.0, 1.0))])
+    [view] = client.get(f"/v1/jobs/{job_id}/views").json()["cameras"]
+    assert client.get(view["image_url"]).content == image_bytes(seed=8)

@@ -72,6 +72,11 @@ export function jobPage(root, id, params, navigate) {
   let views = null;
   let disposed = false;
   let resultsShown = false;
+  const defaults = {};
+  getJSON('/v1/options').then((o) => {
+    defaults.inpainter = o.default_inpainter;
+    if (job) showJob();
+  }, () => {});
   const state = { camera: params.get('camera'), layer: params.get('layer') === 'splats' ? 'splats' : 'mesh' };
 
   const title = h('h1', { id: 'job-title' }, 'Job ', h('code', {}, id.slice(0, 8)));
@@ -139,7 +144,7 @@ export function jobPage(root, id, params, navigate) {
       ['Preset', job.preset],
       ['Seed', job.seed],
       ['Views', job.views ?? 'all'],
-      ['Inpainter', job.inpainter ?? 'pipeline default'],
+      ['Inpainter', job.inpainter ?? `${defaults.inpainter || 'pipeline'} (default)`],
       ['Input', `${input.kind}${input.images ? `, ${input.images} images` : ''}, ${bytes(input.bytes)}${input.posed ? ', posed' : ''}`],
       ['Created', h('time', { datetime: job.created_at, title: job.created_at }, age(job.created_at))],
       ['Attempts', job.attempts],
@@ -171,6 +176,11 @@ export function jobPage(root, id, params, navigate) {
       resultsShown = true;
       showResults();
     }
+    const listed = job.artifacts.map((a) => `${a.name}:${a.sha256}`).join(' ');
+    if (resultsShown && listed !== downloadsListed) {
+      downloadsListed = listed;
+      replace(downloadList, downloadItems());
+    }
   }
 
   function logEvent(type, data) {
@@ -190,18 +200,29 @@ export function jobPage(root, id, params, navigate) {
     log.scrollTop = log.scrollHeight;
   }
 
-  let refreshing = null;
-  function refresh() {
-    if (refreshing) return refreshing;
-    refreshing = getJSON(`/v1/jobs/${id}`)
-      .then((fresh) => {
+  // One read of the job at a time; a request made meanwhile reads again once it is done, so
+  // the last read always starts after the last event.
+  let reading = false;
+  let readAgain = false;
+  async function refresh() {
+    if (reading) {
+      readAgain = true;
+      return;
+    }
+    reading = true;
+    do {
+      readAgain = false;
+      try {
+        const fresh = await getJSON(`/v1/jobs/${id}`);
         if (disposed) return;
         job = fresh;
+        replace(pageError);
         showJob();
-      })
-      .catch((err) => !disposed && replace(pageError, errorBox(err)))
-      .finally(() => (refreshing = null));
-    return refreshing;
+      } catch (err) {
+        if (!disposed) replace(pageError, errorBox(err));
+      }
+    } while (readAgain && !disposed);
+    reading = false;
   }
 
   const modeBadge = h('span', { class: 'badge mode', id: 'live-mode' });
@@ -210,13 +231,13 @@ export function jobPage(root, id, params, navigate) {
     live = followJob(id, {
       onEvent(type, data) {
         logEvent(type, data);
-        if (type === 'stage_progress' && job) {
+        // Progress shows at once; a status change waits for the record (its artifacts, its error).
+        if (job) {
           job.progress = data.progress ?? job.progress;
           job.stage = data.stage || job.stage;
           showJob();
-        } else {
-          refresh();
         }
+        if (type !== 'stage_progress') refresh();
       },
       onJob(fresh) {
         job = fresh;
@@ -232,26 +253,28 @@ export function jobPage(root, id, params, navigate) {
 
   // Results ---------------------------------------------------------------------------------
 
+  const downloadList = h('ul', { class: 'downloads' });
+  let downloadsListed = null;
   function downloads() {
     return h(
       'section',
       { class: 'card', 'aria-labelledby': 'downloads-title', id: 'downloads' },
       h('h2', { id: 'downloads-title' }, 'Downloads'),
+      downloadList,
+    );
+  }
+
+  function downloadItems() {
+    return job.artifacts.map((a) =>
       h(
-        'ul',
-        { class: 'downloads' },
-        job.artifacts.map((a) =>
-          h(
-            'li',
-            {},
-            h('button', { type: 'button', onClick: (e) => {
-              const button = e.currentTarget;
-              button.disabled = true;
-              download(a.url, a.name).catch((err) => replace(pageError, errorBox(err))).finally(() => (button.disabled = false));
-            } }, `Download ${a.name}`),
-            h('span', { class: 'muted' }, a.size !== null ? bytes(a.size) : 'zip, built on request'),
-          ),
-        ),
+        'li',
+        {},
+        h('button', { type: 'button', onClick: (e) => {
+          const button = e.currentTarget;
+          button.disabled = true;
+          download(a.url, a.name).catch((err) => replace(pageError, errorBox(err))).finally(() => (button.disabled = false));
+        } }, `Download ${a.name}`),
+        h('span', { class: 'muted' }, a.size !== null ? bytes(a.size) : 'zip, built on request'),
       ),
     );
   }
