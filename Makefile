@@ -22,7 +22,7 @@ test: setup
 
 # docker-compose.yml on a real Docker engine (installed and started when missing; see README).
 test-compose: setup
-	$(PY) -m pytest tests/compose
+	G4SPLAT_COMPOSE_TESTS=1 $(PY) -m pytest tests/compose
 
 # The full soak under faults; its JSON report goes to out/soak.json.
 soak: setup
