@@ -65,6 +65,14 @@ def test_views_with_too_few_or_too_many_unseen_pixels_are_dropped():
     assert select_views([few, many, good], config, seed=0) == [2]
 
 
+def test_a_fully_seen_view_is_never_inpainted():
+    config = GenerativeConfig(min_invisible=0.0, max_invisible=1.0)
+    seen = _candidate()
+    one_column = _candidate(x=10.0, unseen_columns=1)
+    assert invisible_fraction(seen) == 0.0
+    assert select_views([seen, one_column], config, seed=0) == [1]
+
+
 def test_identical_views_keep_only_the_first():
     config = GenerativeConfig()
     a = _candidate(unseen_columns=16)

@@ -82,7 +82,8 @@ def select_views(candidates: Sequence[Candidate], config: GenerativeConfig, *, s
 
     Candidates are taken in the given order (plane-aware cameras first, then the ellipse, as
     the released code does) and kept when their invisible fraction lies in
-    [min_invisible, max_invisible] and their covisibility with every view kept so far is at
+    [min_invisible, max_invisible] and is above zero (a fully seen view has nothing to inpaint,
+    whatever min_invisible allows), and their covisibility with every view kept so far is at
     most max_covisibility, until views_per_loop are kept.
 
     Args:
@@ -98,7 +99,8 @@ def select_views(candidates: Sequence[Candidate], config: GenerativeConfig, *, s
     for i, candidate in enumerate(candidates):
         if len(kept) >= config.views_per_loop:
             break
-        if not config.min_invisible <= invisible_fraction(candidate) <= config.max_invisible:
+        unseen = invisible_fraction(candidate)
+        if unseen == 0.0 or not config.min_invisible <= unseen <= config.max_invisible:
             continue
         if any(covisibility(candidate, candidates[k]) > config.max_covisibility for k in kept):
             continue
