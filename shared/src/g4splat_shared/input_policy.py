@@ -8,8 +8,13 @@ Where the two used to disagree, the stricter rule won (it is the safer one):
   more entries than `max_files`, entries or totals above the size limits and compression
   ratios above `max_zip_ratio` (`zip_bomb`). Nothing is extracted before every entry passed.
 - System clutter (`__MACOSX/`, dot files, `Thumbs.db`, `desktop.ini`) is skipped by both.
-- Every photo is decoded once before it is accepted (`validate_image`): a corrupt one is
-  refused (`corrupt_image`), one above `max_image_pixels` too (`image_too_large`).
+- Every photo is decoded once before it is accepted (`check_photo`): an empty one is refused
+  (`empty_file`), one that is not JPEG or PNG by content (`unsupported_media_type`), a corrupt
+  one (`corrupt_image`), one above `max_image_pixels` or `max_file_bytes` too (`image_too_large`,
+  `file_too_large`); a photo set of more than `max_files` photos is refused (`too_many_files`),
+  one without photos too (`no_images`).
+- Zip entries are extracted with the bytes actually written counted (`extract_entry`): a zip
+  whose sizes lie is stopped at the limits (`file_too_large`, `upload_too_large`).
 
 Refusals raise `InputRefused` with a stable code, the HTTP status the API answers with, and a
 one-line message; the CLI prints the message and exits non-zero.
@@ -21,10 +26,12 @@ import re
 import stat
 import warnings
 import zipfile
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path, PurePosixPath
+from typing import BinaryIO
 
 from PIL import Image
 
@@ -71,6 +78,26 @@ JUNK_NAMES = frozenset({"__MACOSX", "Thumbs.db", "desktop.ini"})
 """Names of system clutter that is never input; hidden (dot) files are clutter too."""
 
 _PIL_FORMATS = {"JPEG": FileType.JPEG, "PNG": FileType.PNG}
+_CHUNK = 1 << 20
+
+
+@dataclass(frozen=True)
+class InputLimits:
+    """Limits on one input (the API's settings and the ingest config give them).
+
+    Attributes:
+        max_files: most files in one upload, entries in one zip or photos in one photo set.
+        max_file_bytes: largest single file (upload, zip entry or photo), bytes.
+        max_total_bytes: largest upload in all, and largest unzipped archive, bytes.
+        max_image_pixels: most pixels (width x height) of one photo.
+        max_zip_ratio: largest uncompressed/compressed size ratio of a zip (entry or whole).
+    """
+
+    max_files: int
+    max_file_bytes: int
+    max_total_bytes: int
+    max_image_pixels: int
+    max_zip_ratio: float
 
 
 def sniff(head: bytes) -> FileType | None:
@@ -108,19 +135,54 @@ def is_junk(path: PurePosixPath) -> bool:
     return any(is_junk_name(part) for part in path.parts)
 
 
-def refuse_photo_format(name: str) -> None:
-    """Refuse a photo file by its suffix when it is a format we recognise and do not take.
+def refuse_photo_format(name: str, label: str | None = None) -> None:
+    """Refuse a file by the suffix of its `name` when it is a photo format we recognise and do
+    not take (whatever its content: the name says what the user meant it to be).
 
     Raises:
         InputRefused: 415 unsupported_media_type for WebP, BMP, TIFF, GIF or HEIC files.
     """
-    suffix = PurePosixPath(name).suffix.lower()
+    suffix = PurePosixPath(name.replace("\\", "/")).suffix.lower()
     if suffix in REFUSED_PHOTO_SUFFIXES:
         raise InputRefused(
             415,
             "unsupported_media_type",
-            f"{name}: {suffix[1:].upper()} photos are not accepted; convert them to JPEG or PNG",
+            f"{label or name}: {suffix[1:].upper()} photos are not accepted; convert them to JPEG or PNG",
         )
+
+
+def check_file_count(count: int, limits: InputLimits, what: str) -> None:
+    """Refuse more than `max_files` files; `what` names them ('files uploaded', 'photos in x').
+
+    Raises:
+        InputRefused: 413 too_many_files.
+    """
+    if count > limits.max_files:
+        raise InputRefused(413, "too_many_files", f"{count} {what}, more than {limits.max_files}")
+
+
+def check_photo(path: Path, label: str, limits: InputLimits, name: str | None = None) -> FileType:
+    """Everything a photo file must pass before it is accepted; returns its type.
+
+    Args:
+        path: the file on disk.
+        label: how messages name it, e.g. "file 'a.png'".
+        limits: `max_file_bytes` and `max_image_pixels` apply.
+        name: the name the user gave it (its suffix is judged); `path`'s name when None.
+    Raises:
+        InputRefused: 400 empty_file, 413 file_too_large or image_too_large, 415
+            unsupported_media_type (a refused format by name, or not JPEG/PNG by content), 422
+            corrupt_image.
+    """
+    refuse_photo_format(name or path.name, label)
+    size = path.stat().st_size
+    if size == 0:
+        raise InputRefused(400, "empty_file", f"{label} is empty")
+    if size > limits.max_file_bytes:
+        raise InputRefused(413, "file_too_large", f"{label} is larger than {limits.max_file_bytes} bytes")
+    if sniff(read_head(path)) not in IMAGE_TYPE_SUFFIXES:
+        raise InputRefused(415, "unsupported_media_type", f"{label} is not a JPEG or PNG image")
+    return validate_image(path, label, limits.max_image_pixels)
 
 
 def validate_image(path: Path, label: str, max_pixels: int) -> FileType:
@@ -154,16 +216,6 @@ def validate_image(path: Path, label: str, max_pixels: int) -> FileType:
     return kind
 
 
-@dataclass(frozen=True)
-class ZipLimits:
-    """Limits on one zip input (the service settings' `max_*` fields give them)."""
-
-    max_files: int
-    max_file_bytes: int
-    max_total_bytes: int
-    max_zip_ratio: float
-
-
 # Entries smaller than this are not judged by their compression ratio: a few kilobytes of
 # zeros compress 300:1 and are harmless; a bomb has to be large to hurt.
 _RATIO_FLOOR_BYTES = 1 << 20
@@ -193,7 +245,7 @@ def safe_entry_path(info: zipfile.ZipInfo) -> PurePosixPath:
     return PurePosixPath(name)
 
 
-def check_zip_entries(infos: Sequence[zipfile.ZipInfo], limits: ZipLimits) -> dict[PurePosixPath, zipfile.ZipInfo]:
+def check_zip_entries(infos: Sequence[zipfile.ZipInfo], limits: InputLimits) -> dict[PurePosixPath, zipfile.ZipInfo]:
     """Refuse an archive before extracting anything; returns its regular files by path
     (clutter included: callers skip `is_junk` paths).
 
@@ -226,7 +278,67 @@ def check_zip_entries(infos: Sequence[zipfile.ZipInfo], limits: ZipLimits) -> di
         compressed += info.compress_size
         files[path] = info
     if declared > limits.max_total_bytes:
-        raise InputRefused(413, "upload_too_large", "the unzipped scene is larger than the server's limit")
+        raise InputRefused(413, "upload_too_large", f"the unzipped archive is larger than {limits.max_total_bytes} bytes")
     if declared > _RATIO_FLOOR_BYTES and declared > limits.max_zip_ratio * max(compressed, 1):
         raise InputRefused(413, "zip_bomb", f"the zip expands more than {limits.max_zip_ratio:g} times")
     return files
+
+
+@dataclass
+class ByteBudget:
+    """Bytes left for a whole upload or a whole unzipped archive (`what` names it in messages)."""
+
+    left: int
+    what: str
+
+    def take(self, n: int) -> None:
+        """Spend `n` bytes. Raises InputRefused 413 upload_too_large when none are left."""
+        self.left -= n
+        if self.left < 0:
+            raise InputRefused(413, "upload_too_large", f"the {self.what} is larger than the limit")
+
+
+def copy_limited(src: BinaryIO, dst: Path, limits: InputLimits, budget: ByteBudget, label: str) -> int:
+    """Copy `src` into the new file `dst` in chunks, counting what is written; returns its size.
+
+    Raises:
+        InputRefused: 413 file_too_large (over `max_file_bytes`), 413 upload_too_large (over
+            `budget`). `dst` is left behind partly written; the caller removes its folder.
+    """
+    size = 0
+    with open(dst, "wb") as out:
+        while chunk := src.read(_CHUNK):
+            size += len(chunk)
+            if size > limits.max_file_bytes:
+                raise InputRefused(413, "file_too_large", f"{label} is larger than {limits.max_file_bytes} bytes")
+            budget.take(len(chunk))
+            out.write(chunk)
+    return size
+
+
+def open_zip(path: Path, label: str) -> zipfile.ZipFile:
+    """Open the zip at `path`. Raises InputRefused 422 corrupt_zip when it does not open as one."""
+    try:
+        return zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise InputRefused(422, "corrupt_zip", f"{label} does not open as a zip: {exc}") from None
+
+
+def extract_entry(
+    zf: zipfile.ZipFile, info: zipfile.ZipInfo, dst: Path, limits: InputLimits, budget: ByteBudget
+) -> None:
+    """Extract one entry (passed by `check_zip_entries`) to `dst`, counting the bytes written.
+
+    Raises:
+        InputRefused: 413 as `copy_limited`, 422 corrupt_zip (a damaged entry), 422
+            unsupported_zip (a compression method zipfile lacks).
+    """
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    label = f"zip entry {info.filename!r}"
+    try:
+        with zf.open(info) as src:
+            copy_limited(src, dst, limits, budget, label)
+    except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
+        raise InputRefused(422, "corrupt_zip", f"{label} is damaged: {exc}") from None
+    except NotImplementedError as exc:
+        raise InputRefused(422, "unsupported_zip", f"{label}: {exc}") from None

@@ -1,10 +1,11 @@
-"""Upload validation: streamed to disk, typed by content, decoded, laid out as a scene folder.
+"""Upload staging: streamed to disk, checked by the input policy, laid out as a scene folder.
 
 An upload is many images, one zip (a scene folder, or a flat set of images), or one video.
-`stage_upload` copies each uploaded stream in chunks into a staging folder (counting bytes
-against the limits), decides each file's type from its first bytes, decodes every image (and
-the video's first frame), unpacks zips after checking every entry, and leaves the result in
-`<staging>/input/` in the scene-folder layout of ARCHITECTURE.md:
+`stage_upload` copies each uploaded stream in chunks into a staging folder, then lets
+`g4splat_shared.input_policy` (the rules `g4splat run` applies too) judge it: byte and count
+limits, the type of each file from its first bytes, every zip entry before anything is
+extracted, every image decoded once. The video's first frame is decoded here. The result is
+left in `<staging>/input/` in the scene-folder layout of ARCHITECTURE.md:
 
     input/images/<name>           every image, decoded once to prove it is one
     input/sparse/0/...            optional COLMAP model (zip uploads)
@@ -13,7 +14,8 @@ the video's first frame), unpacks zips after checking every entry, and leaves th
     input/gt/mesh.ply, gt/depth/  optional ground truth (zip uploads)
     input/video.<ext>             a video upload instead of all of the above
 
-Anything refused raises `ApiError` (400/413/415/422); the caller then removes the staging folder.
+Anything refused raises `ApiError` (400/413/415/422; a policy refusal keeps its status, code
+and message); the caller then removes the staging folder.
 """
 
 from __future__ import annotations
@@ -22,88 +24,50 @@ import json
 import os
 import re
 import shutil
-import stat
-import warnings
 import zipfile
-import zlib
-from collections.abc import Sequence
-from dataclasses import dataclass
-from enum import Enum
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path, PurePosixPath
 from typing import BinaryIO, Protocol
 
+from g4splat_shared.input_policy import (
+    IMAGE_TYPE_SUFFIXES,
+    VIDEO_TYPE_SUFFIXES,
+    ByteBudget,
+    FileType,
+    InputLimits,
+    InputRefused,
+    check_file_count,
+    check_photo,
+    check_zip_entries,
+    copy_limited,
+    extract_entry,
+    is_junk,
+    open_zip,
+    read_head,
+    refuse_photo_format,
+    sniff,
+)
 from g4splat_shared.jobs import InputKind, JobInput
-from PIL import Image
 
 from g4splat.api.errors import ApiError
 from g4splat.core.settings import Settings
 
-_CHUNK = 1 << 20
-# Entries smaller than this are not judged by their compression ratio: a few kilobytes of
-# zeros compress 300:1 and are harmless; a bomb has to be large to hurt.
-_RATIO_FLOOR_BYTES = 1 << 20
 _SPARSE_FILES = frozenset(
     f"{stem}.{ext}" for stem in ("cameras", "images", "points3D", "rigs", "frames") for ext in ("txt", "bin")
 )
-_JUNK_PARTS = frozenset({"__MACOSX", "Thumbs.db", "desktop.ini"})
 _UNSAFE_NAME_CHARS = re.compile(r"[^A-Za-z0-9._-]+")
 
 
-class FileType(str, Enum):
-    """File types an upload may contain, decided from the first bytes."""
-
-    JPEG = "jpeg"
-    PNG = "png"
-    ZIP = "zip"
-    MP4 = "mp4"
-    MOV = "mov"
-    MATROSKA = "matroska"
-    AVI = "avi"
-
-
-IMAGE_SUFFIXES = {FileType.JPEG: ".jpg", FileType.PNG: ".png"}
-VIDEO_SUFFIXES = {FileType.MP4: ".mp4", FileType.MOV: ".mov", FileType.MATROSKA: ".mkv", FileType.AVI: ".avi"}
-_PIL_FORMATS = {"JPEG": FileType.JPEG, "PNG": FileType.PNG}
-
-
-def sniff(head: bytes) -> FileType | None:
-    """The type of a file from its first (at least 12) bytes; None when it is none we take."""
-    if head.startswith(b"\xff\xd8\xff"):
-        return FileType.JPEG
-    if head.startswith(b"\x89PNG\r\n\x1a\n"):
-        return FileType.PNG
-    if head.startswith((b"PK\x03\x04", b"PK\x05\x06")):
-        return FileType.ZIP
-    if head[4:8] == b"ftyp":
-        return FileType.MOV if head[8:12] == b"qt  " else FileType.MP4
-    if head[4:8] in (b"moov", b"mdat", b"wide", b"free"):
-        return FileType.MOV
-    if head.startswith(b"\x1a\x45\xdf\xa3"):
-        return FileType.MATROSKA
-    if head.startswith(b"RIFF") and head[8:12] == b"AVI ":
-        return FileType.AVI
-    return None
-
-
-@dataclass(frozen=True)
-class UploadLimits:
-    """Limits on one upload (see `Settings` for their meaning and defaults)."""
-
-    max_file_bytes: int
-    max_total_bytes: int
-    max_files: int
-    max_image_pixels: int
-    max_zip_ratio: float
-
-    @classmethod
-    def from_settings(cls, settings: Settings) -> UploadLimits:
-        return cls(
-            max_file_bytes=settings.max_file_bytes,
-            max_total_bytes=settings.max_total_bytes,
-            max_files=settings.max_files,
-            max_image_pixels=settings.max_image_pixels,
-            max_zip_ratio=settings.max_zip_ratio,
-        )
+def upload_limits(settings: Settings) -> InputLimits:
+    """The input policy's limits from the service settings (see `Settings` for their meaning)."""
+    return InputLimits(
+        max_files=settings.max_files,
+        max_file_bytes=settings.max_file_bytes,
+        max_total_bytes=settings.max_total_bytes,
+        max_image_pixels=settings.max_image_pixels,
+        max_zip_ratio=settings.max_zip_ratio,
+    )
 
 
 class Upload(Protocol):
@@ -113,58 +77,13 @@ class Upload(Protocol):
     file: BinaryIO
 
 
-@dataclass
-class _Budget:
-    """Bytes left for the whole upload (or the whole unzipped scene)."""
-
-    left: int
-    what: str
-
-    def take(self, n: int) -> None:
-        self.left -= n
-        if self.left < 0:
-            raise ApiError(413, "upload_too_large", f"the {self.what} is larger than the server's limit")
-
-
-def _copy_stream(src: BinaryIO, dst: Path, limits: UploadLimits, budget: _Budget, label: str) -> int:
-    size = 0
-    with open(dst, "wb") as out:
-        while chunk := src.read(_CHUNK):
-            size += len(chunk)
-            if size > limits.max_file_bytes:
-                raise ApiError(413, "file_too_large", f"{label} is larger than {limits.max_file_bytes} bytes")
-            budget.take(len(chunk))
-            out.write(chunk)
-    return size
-
-
-def _read_head(path: Path) -> bytes:
-    with open(path, "rb") as fh:
-        return fh.read(16)
-
-
-def validate_image(path: Path, label: str, max_pixels: int) -> FileType:
-    """Decode the image fully; returns its type. Raises ApiError 413/415/422."""
+@contextmanager
+def _as_api_errors() -> Iterator[None]:
+    """Answer a policy refusal with the same status, code and message."""
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
-            with Image.open(path) as im:
-                kind = _PIL_FORMATS.get(im.format or "")
-                if kind is None:
-                    raise ApiError(415, "unsupported_media_type", f"{label}: {im.format} images are not accepted (JPEG or PNG)")
-                width, height = im.size
-                if width * height > max_pixels:
-                    raise ApiError(
-                        413, "image_too_large", f"{label} has {width}x{height} pixels, more than {max_pixels}"
-                    )
-                im.verify()
-            with Image.open(path) as im:
-                im.load()
-    except Image.DecompressionBombError:
-        raise ApiError(413, "image_too_large", f"{label} has more pixels than the server accepts") from None
-    except (OSError, SyntaxError, ValueError, EOFError) as exc:
-        raise ApiError(422, "corrupt_image", f"{label} does not decode as an image: {exc}") from None
-    return kind
+        yield
+    except InputRefused as exc:
+        raise ApiError(exc.status, exc.code, exc.message) from None
 
 
 def validate_video(path: Path, label: str, max_pixels: int) -> None:
@@ -203,61 +122,6 @@ def _unique(name: str, taken: set[str]) -> str:
         candidate = f"{stem}_{n}{suffix}"
     taken.add(candidate)
     return candidate
-
-
-def _is_junk(path: PurePosixPath) -> bool:
-    return any(part in _JUNK_PARTS or part.startswith(".") for part in path.parts)
-
-
-def _safe_entry_path(info: zipfile.ZipInfo) -> PurePosixPath:
-    name = info.filename
-    mode = info.external_attr >> 16
-    unsafe = (
-        "\x00" in name
-        or "\\" in name
-        or name.startswith("/")
-        or re.match(r"^[A-Za-z]:", name) is not None
-        or ".." in PurePosixPath(name).parts
-        or stat.S_ISLNK(mode)
-        or (stat.S_IFMT(mode) != 0 and not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)))
-    )
-    if unsafe:
-        raise ApiError(422, "unsafe_zip_entry", f"zip entry {name!r} is a link or points outside the archive")
-    return PurePosixPath(name)
-
-
-def check_zip_entries(infos: Sequence[zipfile.ZipInfo], limits: UploadLimits) -> dict[PurePosixPath, zipfile.ZipInfo]:
-    """Refuse an archive before extracting anything; returns its regular files by path.
-
-    Refused: absolute paths, `..`, backslashes, drive letters, links and device entries (422
-    unsafe_zip_entry), duplicate names (422), encrypted entries (422), more entries than
-    `max_files` (413), entries or a total beyond the size limits (413), and a compression
-    ratio above `max_zip_ratio`, per entry or overall (413 zip_bomb).
-    """
-    if len(infos) > limits.max_files:
-        raise ApiError(413, "too_many_files", f"the zip holds {len(infos)} entries, more than {limits.max_files}")
-    files: dict[PurePosixPath, zipfile.ZipInfo] = {}
-    declared = compressed = 0
-    for info in infos:
-        path = _safe_entry_path(info)
-        if info.is_dir():
-            continue
-        if path in files:
-            raise ApiError(422, "unsafe_zip_entry", f"zip entry {info.filename!r} appears twice")
-        if info.flag_bits & 0x1:
-            raise ApiError(422, "encrypted_zip", f"zip entry {info.filename!r} is encrypted")
-        if info.file_size > limits.max_file_bytes:
-            raise ApiError(413, "file_too_large", f"zip entry {info.filename!r} is larger than {limits.max_file_bytes} bytes")
-        if info.file_size > _RATIO_FLOOR_BYTES and info.file_size > limits.max_zip_ratio * max(info.compress_size, 1):
-            raise ApiError(413, "zip_bomb", f"zip entry {info.filename!r} expands more than {limits.max_zip_ratio:g} times")
-        declared += info.file_size
-        compressed += info.compress_size
-        files[path] = info
-    if declared > limits.max_total_bytes:
-        raise ApiError(413, "upload_too_large", "the unzipped scene is larger than the server's limit")
-    if declared > _RATIO_FLOOR_BYTES and declared > limits.max_zip_ratio * max(compressed, 1):
-        raise ApiError(413, "zip_bomb", f"the zip expands more than {limits.max_zip_ratio:g} times")
-    return files
 
 
 def _scene_root(paths: Sequence[PurePosixPath]) -> PurePosixPath | None:
@@ -304,34 +168,13 @@ def _check_json(path: Path, label: str) -> None:
                 raise ApiError(422, "invalid_scene_file", f"{label}: '{key}' must be a list of image names")
 
 
-def _require_image(path: Path, label: str, limits: UploadLimits) -> FileType:
-    if sniff(_read_head(path)) not in IMAGE_SUFFIXES:
-        raise ApiError(415, "unsupported_media_type", f"{label} is not a JPEG or PNG image")
-    return validate_image(path, label, limits.max_image_pixels)
-
-
-def _extract(zf: zipfile.ZipFile, info: zipfile.ZipInfo, dst: Path, limits: UploadLimits, budget: _Budget) -> None:
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        with zf.open(info) as src:
-            _copy_stream(src, dst, limits, budget, f"zip entry {info.filename!r}")
-    except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
-        raise ApiError(422, "corrupt_zip", f"zip entry {info.filename!r} is damaged: {exc}") from None
-    except NotImplementedError as exc:
-        raise ApiError(422, "unsupported_zip", f"zip entry {info.filename!r}: {exc}") from None
-
-
-def _unpack_zip(zip_path: Path, input_dir: Path, limits: UploadLimits) -> JobInput:
-    try:
-        zf = zipfile.ZipFile(zip_path)
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise ApiError(422, "corrupt_zip", f"the upload does not open as a zip: {exc}") from None
-    with zf:
-        entries = {p: i for p, i in check_zip_entries(zf.infolist(), limits).items() if not _is_junk(p)}
-        budget = _Budget(limits.max_total_bytes, "unzipped scene")
+def _unpack_zip(zip_path: Path, input_dir: Path, limits: InputLimits) -> JobInput:
+    with open_zip(zip_path, "the upload") as zf:
+        entries = {p: i for p, i in check_zip_entries(zf.infolist(), limits).items() if not is_junk(p)}
+        budget = ByteBudget(limits.max_total_bytes, "unzipped scene")
         # Folder entries count too, so that an empty images/ still marks a scene folder.
         folders = [PurePosixPath(i.filename, "_") for i in zf.infolist() if i.is_dir()]
-        root = _scene_root(list(entries) + [f for f in folders if not _is_junk(f)])
+        root = _scene_root(list(entries) + [f for f in folders if not is_junk(f)])
         if root is None:
             return _unpack_flat_images(zf, entries, input_dir, limits, budget)
         images = 0
@@ -342,12 +185,15 @@ def _unpack_zip(zip_path: Path, input_dir: Path, limits: UploadLimits) -> JobInp
             if dest is None:
                 continue
             target = input_dir.joinpath(*dest.parts)
-            _extract(zf, info, target, limits, budget)
+            label = f"zip entry {info.filename!r}"
             if dest.parts[0] == "images":
-                _require_image(target, f"zip entry {info.filename!r}", limits)
+                refuse_photo_format(info.filename, label)
+            extract_entry(zf, info, target, limits, budget)
+            if dest.parts[0] == "images":
+                check_photo(target, label, limits, name=info.filename)
                 images += 1
             elif target.suffix == ".json":
-                _check_json(target, f"zip entry {info.filename!r}")
+                _check_json(target, label)
     if images == 0:
         raise ApiError(422, "no_images", "the scene folder in the zip has no images in images/")
     return _scene_input(input_dir, images)
@@ -357,18 +203,19 @@ def _unpack_flat_images(
     zf: zipfile.ZipFile,
     entries: dict[PurePosixPath, zipfile.ZipInfo],
     input_dir: Path,
-    limits: UploadLimits,
-    budget: _Budget,
+    limits: InputLimits,
+    budget: ByteBudget,
 ) -> JobInput:
     images_dir = input_dir / "images"
     images_dir.mkdir(parents=True, exist_ok=True)
     taken: set[str] = set()
     for index, (path, info) in enumerate(sorted(entries.items())):
         label = f"zip entry {info.filename!r}"
+        refuse_photo_format(info.filename, label)
         scratch = images_dir / f".entry-{index:05d}"
-        _extract(zf, info, scratch, limits, budget)
-        kind = _require_image(scratch, label, limits)
-        name = _unique(safe_stem(path.name, f"image_{index:04d}") + IMAGE_SUFFIXES[kind], taken)
+        extract_entry(zf, info, scratch, limits, budget)
+        kind = check_photo(scratch, label, limits, name=info.filename)
+        name = _unique(safe_stem(path.name, f"image_{index:04d}") + IMAGE_TYPE_SUFFIXES[kind], taken)
         os.replace(scratch, images_dir / name)
     if not taken:
         raise ApiError(422, "no_images", "the zip holds no images")
@@ -391,13 +238,13 @@ def _scene_input(input_dir: Path, images: int) -> JobInput:
     )
 
 
-def stage_upload(uploads: Sequence[Upload], staging: Path, limits: UploadLimits) -> JobInput:
+def stage_upload(uploads: Sequence[Upload], staging: Path, limits: InputLimits) -> JobInput:
     """Validate an upload into `<staging>/input/`; returns what was stored.
 
     Args:
         uploads: the uploaded files, in the order sent.
         staging: an empty folder (from `JobStore.new_staging`).
-        limits: size, count and pixel limits.
+        limits: size, count and pixel limits (`upload_limits`).
     Raises:
         ApiError: 400 empty upload, 413 over a limit, 415 a type we do not take, 422 a file
             that does not decode or a zip that is unsafe or malformed. The caller removes
@@ -405,33 +252,38 @@ def stage_upload(uploads: Sequence[Upload], staging: Path, limits: UploadLimits)
     """
     if not uploads:
         raise ApiError(400, "empty_upload", "upload at least one file: images, one zip, or one video")
-    if len(uploads) > limits.max_files:
-        raise ApiError(413, "too_many_files", f"{len(uploads)} files uploaded, more than {limits.max_files}")
+    with _as_api_errors():
+        return _stage(uploads, staging, limits)
+
+
+def _stage(uploads: Sequence[Upload], staging: Path, limits: InputLimits) -> JobInput:
+    check_file_count(len(uploads), limits, "files uploaded")
     raw_dir = staging / "raw"
     input_dir = staging / "input"
     raw_dir.mkdir()
     input_dir.mkdir()
-    budget = _Budget(limits.max_total_bytes, "upload")
+    budget = ByteBudget(limits.max_total_bytes, "upload")
     raw: list[tuple[Path, FileType, str]] = []
     for index, upload in enumerate(uploads):
         label = f"file {upload.filename or index!r}"
+        refuse_photo_format(upload.filename or "", label)
         path = raw_dir / f"{index:05d}"
-        if _copy_stream(upload.file, path, limits, budget, label) == 0:
+        if copy_limited(upload.file, path, limits, budget, label) == 0:
             raise ApiError(400, "empty_file", f"{label} is empty")
-        kind = sniff(_read_head(path))
+        kind = sniff(read_head(path))
         if kind is None:
             raise ApiError(415, "unsupported_media_type", f"{label} is not a JPEG/PNG image, a zip or a video")
         raw.append((path, kind, upload.filename or ""))
 
     kinds = {kind for _, kind, _ in raw}
-    if kinds <= set(IMAGE_SUFFIXES):
+    if kinds <= set(IMAGE_TYPE_SUFFIXES):
         result = _stage_images(raw, input_dir, limits)
     elif len(raw) == 1 and FileType.ZIP in kinds:
         result = _unpack_zip(raw[0][0], input_dir, limits)
     elif len(raw) == 1:
         path, kind, filename = raw[0]
         validate_video(path, f"file {filename!r}", limits.max_image_pixels)
-        target = input_dir / f"video{VIDEO_SUFFIXES[kind]}"
+        target = input_dir / f"video{VIDEO_TYPE_SUFFIXES[kind]}"
         os.replace(path, target)
         result = JobInput(
             kind=InputKind.VIDEO, path=f"input/{target.name}", files=1, images=0, bytes=target.stat().st_size, posed=False
@@ -442,12 +294,12 @@ def stage_upload(uploads: Sequence[Upload], staging: Path, limits: UploadLimits)
     return result
 
 
-def _stage_images(raw: list[tuple[Path, FileType, str]], input_dir: Path, limits: UploadLimits) -> JobInput:
+def _stage_images(raw: list[tuple[Path, FileType, str]], input_dir: Path, limits: InputLimits) -> JobInput:
     images_dir = input_dir / "images"
     images_dir.mkdir()
     taken: set[str] = set()
     for index, (path, _, filename) in enumerate(raw):
-        kind = validate_image(path, f"file {filename!r}", limits.max_image_pixels)
-        name = _unique(safe_stem(filename, f"image_{index:04d}") + IMAGE_SUFFIXES[kind], taken)
+        kind = check_photo(path, f"file {filename!r}", limits, name=filename)
+        name = _unique(safe_stem(filename, f"image_{index:04d}") + IMAGE_TYPE_SUFFIXES[kind], taken)
         os.replace(path, images_dir / name)
     return _scene_input(input_dir, len(taken))

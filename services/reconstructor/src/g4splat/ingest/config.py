@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from g4splat_shared.input_policy import InputLimits
 from pydantic import BaseModel, ConfigDict, Field
 
 
@@ -50,4 +51,22 @@ class IngestConfig(BaseModel):
     max_unpacked_bytes: int = Field(
         8 << 30, ge=1 << 20, description="A zip that unpacks to more than this many bytes is refused."
     )
+    # The limits below default to the API's (`g4splat.core.settings.Settings`), so that a job the
+    # API accepted passes ingest and `g4splat run` refuses what the API refuses.
+    max_files: int = Field(500, gt=0, description="Most entries in one zip, or photos in one photo set.")
+    max_file_bytes: int = Field(200 << 20, gt=0, description="Largest single photo or zip entry, bytes.")
+    max_image_pixels: int = Field(50_000_000, gt=0, description="Most pixels (width x height) of one photo.")
+    max_zip_ratio: float = Field(
+        200.0, gt=1, description="Largest uncompressed/compressed size ratio of a zip entry; above it looks like a zip bomb."
+    )
     video: VideoConfig = Field(default_factory=VideoConfig)
+
+    def input_limits(self) -> InputLimits:
+        """The input policy's limits (`g4splat_shared.input_policy`) of this config."""
+        return InputLimits(
+            max_files=self.max_files,
+            max_file_bytes=self.max_file_bytes,
+            max_total_bytes=self.max_unpacked_bytes,
+            max_image_pixels=self.max_image_pixels,
+            max_zip_ratio=self.max_zip_ratio,
+        )

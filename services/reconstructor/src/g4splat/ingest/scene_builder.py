@@ -17,7 +17,6 @@ from typing import Any
 import numpy as np
 from g4splat_shared.camera import Camera
 from g4splat_shared.scene_io import (
-    IMAGE_SUFFIXES,
     Scene,
     Split,
     load_scene,
@@ -107,10 +106,6 @@ def _link_or_copy(source: Path, target: Path) -> None:
         shutil.copyfile(source, target)
 
 
-def _stored_name(path: Path) -> str:
-    return path.name if path.suffix.lower() in IMAGE_SUFFIXES else f"{path.stem}.png"
-
-
 def build_from_photos(
     photos: Sequence[Path], build: Path, config: IngestConfig, report: Report, *, from_zip: bool = False
 ) -> IngestResult:
@@ -118,18 +113,15 @@ def build_from_photos(
     images = build / "images"
     images.mkdir(parents=True)
     names, skipped, sizes, resized = [], [], set(), 0
-    taken: dict[str, Path] = {}
     for i, path in enumerate(photos):
         report(i / max(len(photos), 1), f"photo {path.name}")
-        name = _stored_name(path)
-        if name in taken:
-            raise UserError(f"{taken[name].name} and {path.name} would both be stored as {name}", code="name_clash")
+        # The photos are JPEG or PNG (the input policy refused the rest): they keep their names.
+        name = path.name
         try:
             photo = read_photo(path)
         except UnreadableImage:
             skipped.append(path.name)
             continue
-        taken[name] = path
         view = working_view(photo.rgb, None, config.max_image_size)
         _store(path, images / name, photo, view, config)
         names.append(name)

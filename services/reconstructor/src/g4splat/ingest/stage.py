@@ -27,7 +27,7 @@ class IngestStage:
         work = ctx.stage_dir(self.name)
         unpacked = work / "unpacked"
         remove_path(unpacked)
-        source = resolve_input(ctx.scene_dir, unpacked, config.max_unpacked_bytes)
+        source = resolve_input(ctx.scene_dir, unpacked, config.input_limits())
         if source.ignored:
             ctx.note(f"ingest ignored {len(source.ignored)} files that are not photos (e.g. {source.ignored[0]})")
         build = fresh_dir(work / ".scene.partial")
