@@ -59,23 +59,31 @@ def test_exif_orientation_is_applied_and_removed(tmp_path, orientation):
     assert kept.get_ifd(_EXIF_IFD)[_FOCAL_35MM] == 28, "the focal length prior survives for COLMAP"
 
 
-def test_folder_ingest_orients_resizes_converts_and_ignores_other_files(tmp_path):
+def test_folder_ingest_orients_resizes_and_ignores_other_files(tmp_path):
     src = tmp_path / "photos"
     write_photos(src, ["a10.png", "a2.png", "a1.jpg"], width=120, height=80)
     write_rotated_jpeg(src / "a3.jpg", texture(9, 120, 80), 6)
-    Image.fromarray(texture(5, 120, 80)).save(src / "a4.webp")
     (src / "notes.txt").write_text("not a photo")
     (src / ".DS_Store").write_bytes(b"\x00")
     summary, scene, ctx = ingest(src, tmp_path / "out", max_image_size=60)
     names = sorted(p.name for p in (scene / "images").iterdir())
-    assert names == ["a1.jpg", "a10.png", "a2.png", "a3.jpg", "a4.png"]
-    assert summary["images"] == 5 and summary["resized"] == 5 and not summary["posed"]
+    assert names == ["a1.jpg", "a10.png", "a2.png", "a3.jpg"]
+    assert summary["images"] == 4 and summary["resized"] == 4 and not summary["posed"]
     assert summary["sizes"] == [[60, 40]]
     for name in names:
         with Image.open(scene / "images" / name) as im:
             assert im.size == (60, 40)
             assert im.getexif().get(_ORIENTATION, 1) == 1
     assert any("notes.txt" in n for n in ctx.notes)
+
+
+def test_webp_photos_are_refused_not_converted(tmp_path):
+    src = tmp_path / "photos"
+    write_photos(src, ["a1.jpg", "a2.png"])
+    Image.fromarray(texture(5, 64, 48)).save(src / "a3.webp")
+    with pytest.raises(UserError, match="WEBP photos are not accepted; convert them") as err:
+        ingest(src, tmp_path / "out")
+    assert err.value.code == "unsupported_media_type"
 
 
 def test_small_photos_are_copied_byte_for_byte(tmp_path):
@@ -92,12 +100,24 @@ def test_zip_of_a_nested_photo_folder(tmp_path):
         for p in photos:
             zf.write(p, f"holiday/{p.name}")
         zf.writestr("__MACOSX/holiday/._p1.png", b"junk")
-        zf.writestr("../escape.png", b"outside")
     summary, scene, _ = ingest(archive, tmp_path / "out")
     assert summary["input"] == "image_folder" and summary["from_zip"]
     assert sorted(p.name for p in (scene / "images").iterdir()) == ["p1.png", "p2.png", "p3.png"]
-    assert not (tmp_path / "escape.png").exists() and not (tmp_path / "out" / "work" / "escape.png").exists()
     assert not (tmp_path / "out" / "work" / "ingest" / "unpacked").exists(), "unpacked files are cleaned up"
+
+
+def test_a_zip_entry_outside_the_archive_refuses_the_zip(tmp_path):
+    photos = write_photos(tmp_path / "holiday", ["p1.png", "p2.png"])
+    archive = tmp_path / "upload.zip"
+    with zipfile.ZipFile(archive, "w") as zf:
+        for p in photos:
+            zf.write(p, f"holiday/{p.name}")
+        zf.writestr("../escape.png", b"outside")
+    with pytest.raises(UserError, match="points outside the archive") as err:
+        ingest(archive, tmp_path / "out")
+    assert err.value.code == "unsafe_zip_entry"
+    assert not (tmp_path / "escape.png").exists() and not (tmp_path / "out" / "work" / "escape.png").exists()
+    assert not (tmp_path / "out" / "work" / "ingest" / "unpacked").exists(), "nothing is extracted"
 
 
 def test_zip_of_a_scene_folder_keeps_its_split(tmp_path):
@@ -127,8 +147,8 @@ def test_input_errors_are_user_errors(tmp_path):
     nothing.mkdir()
     (nothing / "readme.md").write_text("hi")
     cases = [
-        (empty_zip, "empty_zip", "holds no files"),
-        (not_zip, "bad_zip", "not a readable zip"),
+        (empty_zip, "no_images", "the zip holds no images"),
+        (not_zip, "corrupt_zip", "does not open as a zip"),
         (unsupported, "input_unsupported", "unsupported input file"),
         (single, "single_view_needs_diffusion", "a single photo needs a diffusion inpainter"),
         (single.parent, "single_view_needs_diffusion", "inpainter 'opencv' cannot"),
@@ -141,12 +161,18 @@ def test_input_errors_are_user_errors(tmp_path):
         assert err.value.code == code, path
 
 
-def test_unreadable_photos_are_skipped_until_too_few_remain(tmp_path):
+def test_an_unreadable_photo_refuses_the_input(tmp_path):
     src = tmp_path / "photos"
     write_photos(src, ["a.png", "b.png", "c.png"])
     (src / "broken.jpg").write_bytes(b"\xff\xd8\xff\xe0 truncated")
-    summary, scene, _ = ingest(src, tmp_path / "out")
-    assert summary["skipped"] == ["broken.jpg"] and summary["images"] == 3
-    (src / "c.png").unlink()
-    with pytest.raises(UserError, match=r"2 usable images \(1 could not be decoded, e.g. broken.jpg\)"):
-        ingest(src, tmp_path / "out2", min_images=3)
+    with pytest.raises(UserError, match="file 'broken.jpg' does not decode as an image") as err:
+        ingest(src, tmp_path / "out")
+    assert err.value.code == "corrupt_image"
+
+
+def test_too_few_photos_is_a_user_error(tmp_path):
+    src = tmp_path / "photos"
+    write_photos(src, ["a.png", "b.png"])
+    with pytest.raises(UserError, match="gives 2 usable images; at least 3") as err:
+        ingest(src, tmp_path / "out", min_images=3)
+    assert err.value.code == "too_few_images"
