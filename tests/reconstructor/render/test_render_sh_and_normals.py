@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from g4splat.render.depth_normals import normals_from_depth, unproject_depth
+from g4splat.geometry.depth import surface_normals, unproject_depth
 from g4splat.render.sh import num_sh_bases, sh_basis, sh_to_rgb
 
 
@@ -46,7 +46,7 @@ def test_sh_rejects_too_few_coefficients():
         sh_to_rgb(torch.zeros(3, 4, 3), torch.ones(3, 3), 2)
 
 
-def test_normals_from_depth_of_a_plane(seed):
+def test_surface_normals_of_a_plane_seen_in_depth(seed):
     gen = torch.Generator().manual_seed(seed)
     height, width, focal = 24, 32, 30.0
     K = torch.tensor([[focal, 0, 15.5], [0, focal * 1.1, 11.5], [0, 0, 1]], dtype=torch.float64)
@@ -56,12 +56,12 @@ def test_normals_from_depth_of_a_plane(seed):
     offset = -3.0  # plane n . X = offset, in front of the camera
     ys, xs = torch.meshgrid(torch.arange(height, dtype=torch.float64), torch.arange(width, dtype=torch.float64), indexing="ij")
     rays = torch.stack([xs, ys, torch.ones_like(xs)], dim=-1) @ torch.linalg.inv(K).T
-    depth = (offset / (rays @ normal))[..., None]
+    depth = offset / (rays @ normal)
     assert bool((depth > 0).all())
     points = unproject_depth(depth, K)
     torch.testing.assert_close(points @ normal, torch.full((height, width), offset, dtype=torch.float64))
 
-    normals = normals_from_depth(depth, K)
+    normals = surface_normals(points)
     torch.testing.assert_close(normals[1:-1, 1:-1], normal.expand(height - 2, width - 2, 3), rtol=0, atol=1e-10)
     border = torch.ones(height, width, dtype=torch.bool)
     border[1:-1, 1:-1] = False

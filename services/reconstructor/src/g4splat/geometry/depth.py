@@ -37,6 +37,24 @@ def unproject_depth(depth: Tensor, K: Tensor) -> Tensor:
     return pixel_rays(depth.shape[0], depth.shape[1], K).to(depth) * depth[..., None]
 
 
+def surface_normals(points: Tensor) -> Tensor:
+    """Unit normals of a grid of surface points by central differences (2DGS `depth_to_normal`).
+
+    n = normalize(dP/dv x dP/du), which faces the camera for OpenCV axes where the surface is
+    seen from the front; nothing is flipped, so the result stays a smooth function of the
+    points (the 2DGS depth-normal consistency loss differentiates through it).
+
+    Args:
+        points: [H, W, 3] camera-frame points of the pixels.
+    Returns:
+        [H, W, 3] unit normals; 0 on the one-pixel border and where the differences are parallel.
+    """
+    du = points[1:-1, 2:] - points[1:-1, :-2]
+    dv = points[2:, 1:-1] - points[:-2, 1:-1]
+    inner = F.normalize(torch.linalg.cross(dv, du, dim=-1), dim=-1)
+    return F.pad(inner.permute(2, 0, 1), (1, 1, 1, 1), value=0.0).permute(1, 2, 0)
+
+
 def normals_from_depth(depth: Tensor, K: Tensor, valid: Tensor) -> tuple[Tensor, Tensor]:
     """Camera-frame unit normals of a z-depth map by central differences (2DGS `depth_to_normal`).
 
@@ -46,16 +64,11 @@ def normals_from_depth(depth: Tensor, K: Tensor, valid: Tensor) -> tuple[Tensor,
         normals [H, W, 3] facing the camera (0 where undefined), and their validity [H, W]:
         the pixel and its four neighbours valid, not on the border.
     """
-    points = unproject_depth(torch.where(valid, depth, torch.ones_like(depth)), K)
-    du = points[1:-1, 2:] - points[1:-1, :-2]
-    dv = points[2:, 1:-1] - points[:-2, 1:-1]
-    inner = F.normalize(torch.linalg.cross(dv, du, dim=-1), dim=-1)
+    normals = surface_normals(unproject_depth(torch.where(valid, depth, torch.ones_like(depth)), K))
     v = valid.bool()
-    inner_valid = v[1:-1, 1:-1] & v[1:-1, 2:] & v[1:-1, :-2] & v[2:, 1:-1] & v[:-2, 1:-1]
-    normals = torch.zeros(depth.shape + (3,), dtype=depth.dtype, device=depth.device)
     normals_valid = torch.zeros_like(v)
-    normals[1:-1, 1:-1] = torch.where(inner_valid[..., None], inner, torch.zeros_like(inner))
-    normals_valid[1:-1, 1:-1] = inner_valid
+    normals_valid[1:-1, 1:-1] = v[1:-1, 1:-1] & v[1:-1, 2:] & v[1:-1, :-2] & v[2:, 1:-1] & v[:-2, 1:-1]
+    normals = torch.where(normals_valid[..., None], normals, torch.zeros_like(normals))
     return face_camera(normals, K), normals_valid
 
 

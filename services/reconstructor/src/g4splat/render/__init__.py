@@ -18,7 +18,6 @@ from g4splat.render.raster_config import RasterBackend, RasterConfig
 if TYPE_CHECKING:
     from g4splat.render.api import rasterize_surfels
     from g4splat.render.cpu_backend import CpuBackendUnavailable, has_cpu_backend
-    from g4splat.render.depth_normals import normals_from_depth
     from g4splat.render.gsplat_backend import has_gsplat
     from g4splat.render.output import RasterOutput, ScreenGradScale
 
@@ -29,7 +28,6 @@ _LAZY = {
     "has_cpu_backend": "g4splat.render.cpu_backend",
     "CpuBackendUnavailable": "g4splat.render.cpu_backend",
     "has_gsplat": "g4splat.render.gsplat_backend",
-    "normals_from_depth": "g4splat.render.depth_normals",
 }
 
 __all__ = ["RasterBackend", "RasterConfig", *_LAZY]

@@ -5,8 +5,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from g4splat.geometry.depth import surface_normals, unproject_depth
 from g4splat.render.compositing import Composited
-from g4splat.render.depth_normals import normals_from_depth
 from g4splat.render.output import RasterOutput
 from g4splat.render.projection import project_surfels
 from g4splat.render.raster_config import RasterBackend, RasterConfig
@@ -147,7 +147,7 @@ def _assemble(
         normals_camera=normals_camera,
         # Row vectors: n_world = R_cw^T n_camera.
         normals_world=normals_camera @ world_to_camera[:3, :3],
-        normals_from_depth=normals_from_depth(depth_expected, K),
+        normals_from_depth=surface_normals(unproject_depth(depth_expected[..., 0], K)),
         distortion=composited.distortion,
         features=channels[..., 6:] if has_features else None,
         radii=radii,

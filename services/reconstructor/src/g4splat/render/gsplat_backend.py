@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from g4splat.render.depth_normals import normals_from_depth
+from g4splat.geometry.depth import surface_normals, unproject_depth
 from g4splat.render.output import RasterOutput
 from g4splat.render.raster_config import RasterConfig
 
@@ -102,7 +102,7 @@ def rasterize_gsplat(
         depth_median=median[0],
         normals_camera=normals_camera,
         normals_world=normals_world,
-        normals_from_depth=normals_from_depth(depth_expected, K),
+        normals_from_depth=surface_normals(unproject_depth(depth_expected[..., 0], K)),
         distortion=distortion[0],
         features=colors[..., 3:-1] if features is not None else None,
         radii=radii.to(torch.int32).reshape(n),
