@@ -13,7 +13,7 @@ from g4splat_shared.scene_io.colmap import read_colmap_model
 from g4splat.export.cameras import GeneratedFrame, write_cameras
 from g4splat.generative import files
 from g4splat.generative.config import GenerativeConfig, LoopTraining
-from g4splat.generative.loop_stage import loop_train_config, surfels_before
+from g4splat.generative.loop_training import loop_train_config, surfels_before
 from g4splat.generative.plane_targets import lift_plane_points, plane_targets
 from g4splat.generative.report import thumbnail
 from g4splat.job import layout

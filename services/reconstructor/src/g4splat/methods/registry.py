@@ -62,7 +62,7 @@ def _pm_stages() -> list[Stage]:
 
 def _with_loops(stages: list[Stage], loops: int) -> list[Stage]:
     """`stages` with one generative loop stage per loop after `train`, before `render_test`."""
-    from g4splat.generative.loop_stage import GenerativeLoopStage
+    from g4splat.generative.stage import GenerativeLoopStage
     from g4splat.train.stage import TrainStage
 
     at = next(i for i, s in enumerate(stages) if isinstance(s, TrainStage)) + 1
