@@ -1,14 +1,12 @@
-"""The filesystem job store: records, locking, leases, archives."""
+"""The filesystem job store: records, locking, archives."""
 
 from __future__ import annotations
 
 import multiprocessing
 import zipfile
-from datetime import datetime, timedelta, timezone
 from pathlib import Path
 
 import pytest
-
 from g4splat_shared.artifact_store import (
     ARTIFACT_FILES,
     JobNotFound,
@@ -16,57 +14,8 @@ from g4splat_shared.artifact_store import (
     describe_artifacts,
     file_sha256,
 )
-from g4splat_shared.enums import Method, Preset
-from g4splat_shared.jobs import (
-    ArtifactRef,
-    InputKind,
-    JobInput,
-    JobRecord,
-    JobStatus,
-    job_id_for,
-    new_job_id,
-)
-
-
-class FakeClock:
-    def __init__(self) -> None:
-        self.now = datetime(2025, 1, 1, tzinfo=timezone.utc)
-
-    def __call__(self) -> datetime:
-        return self.now
-
-    def advance(self, seconds: float) -> None:
-        self.now += timedelta(seconds=seconds)
-
-
-def make_record(owner: str = "alice", job_id: str | None = None, **changes) -> JobRecord:
-    data = dict(
-        id=job_id or new_job_id(),
-        owner=owner,
-        method=Method.TWO_DGS,
-        preset=Preset.TEST,
-        seed=0,
-        input=JobInput(kind=InputKind.SCENE, path="input", files=1, images=1, bytes=3, posed=False),
-    )
-    data.update(changes)
-    return JobRecord(**data)
-
-
-def create_job(store: JobStore, record: JobRecord) -> JobRecord:
-    staging = store.new_staging()
-    (staging / "input" / "images").mkdir(parents=True)
-    (staging / "input" / "images" / "a.png").write_bytes(b"png")
-    return store.create(record, staging).record
-
-
-@pytest.fixture
-def clock() -> FakeClock:
-    return FakeClock()
-
-
-@pytest.fixture
-def store(tmp_path: Path, clock: FakeClock) -> JobStore:
-    return JobStore(tmp_path / "store", clock=clock)
+from g4splat_shared.jobs import ArtifactRef, JobRecord, job_id_for, new_job_id
+from job_store_factories import FakeClock, create_job, make_record
 
 
 def test_create_publishes_record_and_input_together(store: JobStore):
@@ -190,60 +139,6 @@ def test_delete_removes_everything(store: JobStore):
     assert not store.delete(record.id)
     with pytest.raises(JobNotFound):
         store.update(record.id, lambda r: r)
-
-
-def test_lease_acquire_renew_expire_and_take_over(store: JobStore, clock: FakeClock):
-    record = create_job(store, make_record())
-    assert store.acquire_lease(record.id, "w1", ttl_s=10) == 1
-    claimed = store.require(record.id)
-    assert claimed.status is JobStatus.RUNNING and claimed.attempts == 1
-    assert claimed.lease.holder == "w1" and claimed.lease.expires_at == clock() + timedelta(seconds=10)
-    assert store.holds_lease(record.id, "w1", 1)
-
-    assert store.acquire_lease(record.id, "w2", ttl_s=10) is None
-    clock.advance(8)
-    assert store.renew_lease(record.id, "w1", 1, ttl_s=10)
-    clock.advance(8)
-    assert store.acquire_lease(record.id, "w2", ttl_s=10) is None
-    assert store.holds_lease(record.id, "w1", 1)
-
-    clock.advance(3)
-    assert not store.holds_lease(record.id, "w1", 1)
-    assert store.acquire_lease(record.id, "w2", ttl_s=10) == 2
-    assert not store.renew_lease(record.id, "w1", 1, ttl_s=10)
-    assert not store.release_lease(record.id, "w1", 1)
-    assert store.holds_lease(record.id, "w2", 2)
-    assert store.require(record.id).attempts == 2
-
-    assert store.release_lease(record.id, "w2", 2)
-    assert store.require(record.id).lease is None
-    assert not store.holds_lease(record.id, "w2", 2)
-
-
-def test_expired_lease_nobody_took_can_still_be_renewed(store: JobStore, clock: FakeClock):
-    record = create_job(store, make_record())
-    assert store.acquire_lease(record.id, "w1", ttl_s=1) == 1
-    clock.advance(5)
-    assert store.renew_lease(record.id, "w1", 1, ttl_s=10)
-    assert store.holds_lease(record.id, "w1", 1)
-
-
-def test_terminal_jobs_grant_no_lease(store: JobStore):
-    for status in (JobStatus.SUCCEEDED, JobStatus.FAILED, JobStatus.CANCELED):
-        record = create_job(store, make_record(status=status))
-        assert store.acquire_lease(record.id, "w1", ttl_s=10) is None
-        assert store.require(record.id).attempts == 0
-
-
-def test_lease_calls_on_a_deleted_job(store: JobStore):
-    record = create_job(store, make_record())
-    assert store.acquire_lease(record.id, "w1", ttl_s=10) == 1
-    store.delete(record.id)
-    assert not store.holds_lease(record.id, "w1", 1)
-    assert not store.renew_lease(record.id, "w1", 1, ttl_s=10)
-    assert not store.release_lease(record.id, "w1", 1)
-    with pytest.raises(JobNotFound):
-        store.acquire_lease(record.id, "w1", ttl_s=10)
 
 
 def test_describe_artifacts_lists_known_files_with_hashes(tmp_path: Path):

@@ -1,5 +1,8 @@
 """The artifact store: job records, uploaded inputs and outputs on a filesystem root.
 
+The records are here; the lease in each record is `g4splat_shared.leases`' and the artifacts
+served from a job's folders are `g4splat_shared.artifacts`'.
+
 Layout under `ROOT`:
 
     jobs/<id>/record.json   the JobRecord (the source of truth)
@@ -19,42 +22,43 @@ POSIX shared volume with working `flock`).
 from __future__ import annotations
 
 import fcntl
-import hashlib
-import json
 import os
 import shutil
 import tempfile
 import time
 import uuid
-import zipfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from datetime import datetime, timedelta
+from datetime import datetime
 from pathlib import Path
 
-from g4splat_shared.atomic import atomic_write_json, atomic_write_text, atomic_write_with
-from g4splat_shared.jobs import ArtifactRef, JobRecord, JobStatus, Lease, is_job_id, job_id_for, utc_now
-
-# Output files a job publishes as they are, in the order clients usually want them.
-ARTIFACT_FILES: tuple[str, ...] = (
-    "mesh.glb",
-    "mesh.ply",
-    "mesh.obj",
-    "splats.ply",
-    "splats_3dgs.ply",
-    "planes.json",
-    "metrics.json",
-    "report.html",
+from g4splat_shared.artifacts import (
+    ARTIFACT_ARCHIVES,
+    ARTIFACT_FILES,
+    ARTIFACT_NAMES,
+    ArtifactFile,
+    describe_artifacts,
+    file_sha256,
+    published_artifact,
 )
-# Archives built on demand from a folder of OUT: name -> folder.
-ARTIFACT_ARCHIVES: dict[str, str] = {"cameras.zip": "cameras", "renders.zip": "renders"}
-ARTIFACT_NAMES: tuple[str, ...] = ARTIFACT_FILES + tuple(ARTIFACT_ARCHIVES)
+from g4splat_shared.atomic import atomic_write_text
+from g4splat_shared.jobs import JobRecord, is_job_id, job_id_for, utc_now
 
-_CHUNK = 1 << 20
-# Zip entries carry this timestamp so that an archive's bytes (and its ETag) depend only on
-# the files it holds.
-_ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
+# The artifact names stay importable from here, where the API and the worker have always
+# taken them; they live in `g4splat_shared.artifacts`.
+__all__ = [
+    "ARTIFACT_ARCHIVES",
+    "ARTIFACT_FILES",
+    "ARTIFACT_NAMES",
+    "ArtifactFile",
+    "CreateResult",
+    "JobNotFound",
+    "JobPage",
+    "JobStore",
+    "describe_artifacts",
+    "file_sha256",
+]
 
 
 class JobNotFound(KeyError):
@@ -77,63 +81,13 @@ class JobPage:
     total: int
 
 
-@dataclass(frozen=True)
-class ArtifactFile:
-    """An artifact ready to serve: where it is, its size in bytes and its SHA-256 (hex)."""
-
-    path: Path
-    size: int
-    sha256: str
-
-
-def file_sha256(path: Path) -> str:
-    """SHA-256 of a file's content, lowercase hex, read in chunks."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(_CHUNK), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
-def describe_artifacts(out_dir: Path) -> list[ArtifactRef]:
-    """The `ARTIFACT_FILES` present in `out_dir`, with size and SHA-256: what a worker publishes."""
-    refs = []
-    for name in ARTIFACT_FILES:
-        path = out_dir / name
-        if path.is_file():
-            refs.append(ArtifactRef(name=name, size=path.stat().st_size, sha256=file_sha256(path)))
-    return refs
-
-
-def _files_under(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.rglob("*") if p.is_file() and not p.name.startswith("."))
-
-
-def _folder_fingerprint(folder: Path, files: list[Path]) -> str:
-    digest = hashlib.sha256()
-    for path in files:
-        stat = path.stat()
-        digest.update(f"{path.relative_to(folder).as_posix()}\0{stat.st_size}\0{stat.st_mtime_ns}\n".encode())
-    return digest.hexdigest()
-
-
-def write_deterministic_zip(folder: Path, files: list[Path], target: Path) -> None:
-    """Zip `files` (paths under `folder`) into `target` with fixed timestamps, sorted, deflated."""
-    with zipfile.ZipFile(target, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        for path in files:
-            info = zipfile.ZipInfo(path.relative_to(folder).as_posix(), date_time=_ZIP_EPOCH)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            with open(path, "rb") as src, zf.open(info, "w") as dst:
-                shutil.copyfileobj(src, dst, _CHUNK)
-
-
 class JobStore:
     """Job records and folders under one filesystem root.
 
     Args:
         root: the store's root folder (created if missing).
-        clock: returns the current UTC time; leases and `updated_at` use it (tests pass a fake).
+        clock: returns the current UTC time; `updated_at` and the leases (`now`) use it (tests
+            pass a fake).
     """
 
     def __init__(self, root: str | os.PathLike[str], clock: Callable[[], datetime] = utc_now) -> None:
@@ -144,6 +98,10 @@ class JobStore:
         for folder in (self.jobs_dir, self.staging_dir, self.trash_dir):
             folder.mkdir(parents=True, exist_ok=True)
         self._clock = clock
+
+    def now(self) -> datetime:
+        """The store's current UTC time (its clock's)."""
+        return self._clock()
 
     # Paths ---------------------------------------------------------------------------------
 
@@ -241,7 +199,7 @@ class JobStore:
                 return current
             if new.id != current.id:
                 raise ValueError(f"update of job {job_id} returned a record for job {new.id}")
-            new = new.evolve(updated_at=self._clock())
+            new = new.evolve(updated_at=self.now())
             atomic_write_text(self.record_path(job_id), new.model_dump_json(indent=2) + "\n")
             return new
 
@@ -283,114 +241,11 @@ class JobStore:
             return False
         return self.jobs_dir.is_dir()
 
-    # Leases --------------------------------------------------------------------------------
-
-    def acquire_lease(self, job_id: str, holder: str, ttl_s: float) -> int | None:
-        """Claim the job for one worker attempt; returns the attempt number, or None.
-
-        Refuses (None) while another holder's lease is unexpired, and for terminal jobs. On
-        success the record gets a new lease, `attempts` incremented and status `running`, in
-        one locked write, so a cancel can never slip between the claim and the status change.
-        A job with `cancel_requested` is still granted: the worker should finish it as
-        canceled. Raises `JobNotFound` when there is no such job.
-        """
-        granted: list[int] = []
-
-        def claim(record: JobRecord) -> JobRecord:
-            now = self._clock()
-            lease = record.lease
-            if record.status.is_terminal:
-                return record
-            if lease is not None and lease.holder != holder and lease.expires_at > now:
-                return record
-            attempt = record.attempts + 1
-            granted.append(attempt)
-            return record.evolve(
-                status=JobStatus.RUNNING,
-                attempts=attempt,
-                lease=Lease(holder=holder, attempt=attempt, expires_at=now + timedelta(seconds=ttl_s)),
-            )
-
-        self.update(job_id, claim)
-        return granted[0] if granted else None
-
-    def renew_lease(self, job_id: str, holder: str, attempt: int, ttl_s: float) -> bool:
-        """Extend `holder`'s lease for `attempt` by `ttl_s` from now; False if it is not theirs.
-
-        A lease past its expiry that nobody has taken over is still renewed.
-        """
-        renewed: list[bool] = []
-
-        def extend(record: JobRecord) -> JobRecord:
-            if not _lease_matches(record.lease, holder, attempt):
-                return record
-            renewed.append(True)
-            expires_at = self._clock() + timedelta(seconds=ttl_s)
-            return record.evolve(lease=Lease(holder=holder, attempt=attempt, expires_at=expires_at))
-
-        try:
-            self.update(job_id, extend)
-        except JobNotFound:
-            return False
-        return bool(renewed)
-
-    def release_lease(self, job_id: str, holder: str, attempt: int) -> bool:
-        """Drop `holder`'s lease for `attempt`; False if it was not theirs (or the job is gone)."""
-        released: list[bool] = []
-
-        def drop(record: JobRecord) -> JobRecord:
-            if not _lease_matches(record.lease, holder, attempt):
-                return record
-            released.append(True)
-            return record.evolve(lease=None)
-
-        try:
-            self.update(job_id, drop)
-        except JobNotFound:
-            return False
-        return bool(released)
-
-    def holds_lease(self, job_id: str, holder: str, attempt: int) -> bool:
-        """Whether `holder` holds an unexpired lease on the job for `attempt`."""
-        record = self.get(job_id)
-        if record is None or not _lease_matches(record.lease, holder, attempt):
-            return False
-        return record.lease.expires_at > self._clock()
-
     # Artifacts -----------------------------------------------------------------------------
 
     def artifact(self, record: JobRecord, name: str) -> ArtifactFile | None:
-        """A published artifact of the job, or None when it has none by that name.
-
-        Files count once the worker has listed them in `record.artifacts`; archives
-        (`ARTIFACT_ARCHIVES`) are built from their OUT folder on first request and cached
-        until that folder changes.
-        """
-        if name in ARTIFACT_ARCHIVES:
-            return self._archive(record.id, name)
-        for ref in record.artifacts:
-            if ref.name == name and name in ARTIFACT_FILES:
-                path = self.out_dir(record.id) / name
-                if path.is_file():
-                    return ArtifactFile(path=path, size=path.stat().st_size, sha256=ref.sha256)
-        return None
-
-    def _archive(self, job_id: str, name: str) -> ArtifactFile | None:
-        folder = self.out_dir(job_id) / ARTIFACT_ARCHIVES[name]
-        if not folder.is_dir():
-            return None
-        files = _files_under(folder)
-        fingerprint = _folder_fingerprint(folder, files)
-        target = self.cache_dir(job_id) / name
-        sidecar = target.with_name(f"{name}.json")
-        if target.is_file() and sidecar.is_file():
-            meta = json.loads(sidecar.read_text())
-            if meta.get("fingerprint") == fingerprint and meta.get("size") == target.stat().st_size:
-                return ArtifactFile(path=target, size=meta["size"], sha256=meta["sha256"])
-        atomic_write_with(target, lambda tmp: write_deterministic_zip(folder, files, Path(tmp)))
-        built = ArtifactFile(path=target, size=target.stat().st_size, sha256=file_sha256(target))
-        atomic_write_json(sidecar, {"fingerprint": fingerprint, "size": built.size, "sha256": built.sha256})
-        return built
+        """A published artifact of the job, or None (see `artifacts.published_artifact`)."""
+        return published_artifact(record, name, self.out_dir(record.id), self.cache_dir(record.id))
 
     # Internals -----------------------------------------------------------------------------
 
@@ -411,10 +266,6 @@ class JobStore:
         trashed = self.trash_dir / f"{folder.name}.{uuid.uuid4().hex}"
         os.rename(folder, trashed)
         return trashed
-
-
-def _lease_matches(lease: Lease | None, holder: str, attempt: int) -> bool:
-    return lease is not None and lease.holder == holder and lease.attempt == attempt
 
 
 def _fsync_dir(folder: Path) -> None:

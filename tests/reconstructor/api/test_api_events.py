@@ -7,13 +7,14 @@ import threading
 import time
 
 import redis
-from fastapi.testclient import TestClient
-
 from api_helpers import LOOPBACK_CLIENT, files_field, image_bytes
-from g4splat.api.app import create_app
+from fastapi.testclient import TestClient
 from g4splat_shared.artifact_store import JobStore
 from g4splat_shared.events import JobEvent, JobEventType, publish_event
 from g4splat_shared.jobs import JobStatus
+from g4splat_shared.leases import acquire_lease
+
+from g4splat.api.app import create_app
 
 
 def parse_sse(text: str) -> list[dict]:
@@ -39,7 +40,7 @@ def submit(client: TestClient) -> str:
 def test_stream_relays_redis_events_until_the_job_is_final(client: TestClient, settings, store: JobStore):
     job_id = submit(client)
     r = redis.Redis.from_url(settings.redis_url)
-    store.acquire_lease(job_id, "w1", ttl_s=60)
+    acquire_lease(store, job_id, "w1", ttl_s=60)
 
     def worker() -> None:
         for event in (
@@ -78,7 +79,7 @@ def test_stream_of_a_final_job_is_one_snapshot(client: TestClient, store: JobSto
 
 def test_stream_ends_from_the_record_when_the_final_event_is_lost(client: TestClient, store: JobStore):
     job_id = submit(client)
-    store.acquire_lease(job_id, "w1", ttl_s=60)
+    acquire_lease(store, job_id, "w1", ttl_s=60)
 
     def finish() -> None:
         time.sleep(0.3)
@@ -96,7 +97,7 @@ def test_stream_follows_the_record_when_redis_is_down(make_settings, dead_redis_
     store = JobStore(settings.artifact_root)
     with TestClient(create_app(settings), client=LOOPBACK_CLIENT) as client:
         job_id = submit(client)
-        store.acquire_lease(job_id, "w1", ttl_s=60)
+        acquire_lease(store, job_id, "w1", ttl_s=60)
 
         def progress() -> None:
             time.sleep(0.3)

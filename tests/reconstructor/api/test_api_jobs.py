@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import redis
-from fastapi.testclient import TestClient
-
 from api_helpers import ALICE_KEY, BOB_KEY, auth, files_field, image_bytes
+from fastapi.testclient import TestClient
 from g4splat_shared.artifact_store import JobStore
+from g4splat_shared.enums import StageStatus
 from g4splat_shared.events import read_events
 from g4splat_shared.jobs import JobError, JobStatus, StageTiming
-from g4splat_shared.enums import StageStatus
+from g4splat_shared.leases import acquire_lease
 
 
 def submit(client: TestClient, headers: dict[str, str] | None = None, seed: int = 0) -> dict:
@@ -69,7 +69,7 @@ def test_cancel_of_a_queued_job_is_immediate(client: TestClient, store: JobStore
     assert resp.status_code == 200
     assert resp.json()["status"] == "canceled" and resp.json()["cancel_requested"] is True
     assert store.require(job["id"]).status is JobStatus.CANCELED
-    assert store.acquire_lease(job["id"], "late-worker", ttl_s=10) is None
+    assert acquire_lease(store, job["id"], "late-worker", ttl_s=10) is None
     events = read_events(redis.Redis.from_url(settings.redis_url), job["id"])
     assert events[-1].event.status is JobStatus.CANCELED
     again = client.post(f"/v1/jobs/{job['id']}/cancel")
@@ -78,7 +78,7 @@ def test_cancel_of_a_queued_job_is_immediate(client: TestClient, store: JobStore
 
 def test_cancel_of_a_running_job_asks_the_worker(client: TestClient, store: JobStore):
     job = submit(client)
-    assert store.acquire_lease(job["id"], "w1", ttl_s=60) == 1
+    assert acquire_lease(store, job["id"], "w1", ttl_s=60) == 1
     resp = client.post(f"/v1/jobs/{job['id']}/cancel")
     assert resp.json()["status"] == "running" and resp.json()["cancel_requested"] is True
     record = store.require(job["id"])
@@ -95,7 +95,7 @@ def test_cancel_of_a_finished_job_changes_nothing(client: TestClient, store: Job
 def test_delete_removes_record_and_files(client: TestClient, store: JobStore):
     queued = submit(client, seed=1)
     running = submit(client, seed=2)
-    store.acquire_lease(running["id"], "w1", ttl_s=60)
+    acquire_lease(store, running["id"], "w1", ttl_s=60)
     (store.out_dir(running["id"])).mkdir()
     (store.out_dir(running["id"]) / "mesh.ply").write_bytes(b"ply")
     for job in (queued, running):

@@ -12,9 +12,7 @@ from datetime import timedelta
 import pytest
 from g4splat_shared.artifact_store import JobStore
 from g4splat_shared.jobs import JobStatus, Lease, utc_now
-
-from g4splat.worker.job_runner import Outcome, RunnerConfig, run_job
-from g4splat.worker.lease import guarded_update, holder_is_dead_here, new_holder
+from g4splat_shared.leases import acquire_lease, guarded_update, holder_is_dead_here, new_holder
 from worker_fake_jobs import (
     BadInputStage,
     Counts,
@@ -25,6 +23,8 @@ from worker_fake_jobs import (
     create_job,
     fake_pipeline,
 )
+
+from g4splat.worker.job_runner import Outcome, RunnerConfig, run_job
 
 FAST = RunnerConfig(lease_ttl_s=1.0, max_attempts=3, heartbeat_s=0.1, cancel_poll_s=0.02, progress_write_s=0.0)
 
@@ -115,14 +115,14 @@ def test_an_attempt_that_loses_its_lease_stops_without_writing(store):
 def test_guarded_update_refuses_a_stale_attempt(store):
     job = create_job(store)
     holder = new_holder()
-    attempt = store.acquire_lease(job.id, holder, 30)
+    attempt = acquire_lease(store, job.id, holder, 30)
     assert guarded_update(store, job.id, holder, attempt, lambda r: r.evolve(progress=0.5))
     assert not guarded_update(store, job.id, holder, attempt + 1, lambda r: r.evolve(progress=0.9))
     assert not guarded_update(store, job.id, "someone-else", attempt, lambda r: r.evolve(progress=0.9))
     # Expired but not taken over: still this attempt's (its heartbeat was only late).
     _expire_lease(store, job.id)
     assert guarded_update(store, job.id, holder, attempt, lambda r: r.evolve(progress=0.6))
-    assert store.acquire_lease(job.id, "elsewhere:1:x", 30) == attempt + 1
+    assert acquire_lease(store, job.id, "elsewhere:1:x", 30) == attempt + 1
     assert not guarded_update(store, job.id, holder, attempt, lambda r: r.evolve(progress=0.9))
     assert store.require(job.id).progress == 0.6
 
@@ -161,7 +161,7 @@ def test_a_job_that_keeps_killing_its_worker_fails_after_the_attempt_cap(store):
 def test_a_delivery_while_another_attempt_runs_does_nothing(store):
     job = create_job(store)
     other = new_holder()
-    store.acquire_lease(job.id, other, 60)
+    acquire_lease(store, job.id, other, 60)
     counts = Counts()
     result = _run(store, job.id, [WriteStage("train", counts)])
     assert result.outcome is Outcome.BUSY
@@ -173,7 +173,7 @@ def test_a_lease_held_by_a_dead_process_here_is_taken_over_at_once(store):
     job = create_job(store)
     dead = f"{new_holder().split(':')[0]}:{_dead_pid()}:gone"
     assert holder_is_dead_here(dead) and not holder_is_dead_here(new_holder())
-    store.acquire_lease(job.id, dead, 600)
+    acquire_lease(store, job.id, dead, 600)
     result = _run(store, job.id, [WriteStage("train", Counts())])
     assert result.outcome is Outcome.SUCCEEDED and result.attempt == 2
 

@@ -8,10 +8,10 @@ from datetime import timedelta
 import pytest
 from g4splat_shared.artifact_store import JobStore
 from g4splat_shared.jobs import JobStatus, Lease, utc_now
-
-from g4splat.worker.job_runner import new_holder
-from g4splat.worker.reconciler import ReconcileReport, ReconcilerThread, needs_enqueue, reconcile_once
+from g4splat_shared.leases import acquire_lease, new_holder
 from worker_fake_jobs import create_job
+
+from g4splat.worker.reconciler import ReconcileReport, ReconcilerThread, needs_enqueue, reconcile_once
 
 
 @pytest.fixture
@@ -63,7 +63,7 @@ def test_a_pass_requeues_lost_jobs_and_fails_exhausted_ones(store):
     exhausted = create_job(store).id
     store.update(exhausted, lambda r: r.evolve(status=JobStatus.RUNNING, attempts=3, lease=_lease(-1)))
     alive = create_job(store).id
-    store.acquire_lease(alive, new_holder(), 60)
+    acquire_lease(store, alive, new_holder(), 60)
 
     markers = {in_broker: 0, abandoned: 0, alive: 0}
     sent = []

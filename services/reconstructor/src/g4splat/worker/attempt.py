@@ -11,9 +11,9 @@ from g4splat_shared.artifact_store import JobStore
 from g4splat_shared.enums import StageStatus
 from g4splat_shared.events import JobEvent, JobEventType
 from g4splat_shared.jobs import JobRecord, StageTiming, utc_now
+from g4splat_shared.leases import guarded_update, lease_is
 
 from g4splat.core.cpu_threads import current_threads
-from g4splat.worker.lease import guarded_update, lease_is
 
 RESUMED_NOTE = "already done (resumed)"
 

@@ -26,19 +26,20 @@ from typing import Any, Protocol
 from g4splat_shared.artifact_store import JobNotFound, JobStore, describe_artifacts
 from g4splat_shared.events import JobEvent, JobEventType
 from g4splat_shared.jobs import JobError, JobRecord, JobStatus, utc_now
-
-from g4splat.core.errors import UserError
-from g4splat.job.context import JobCanceled
-from g4splat.job.manifest import Manifest
-from g4splat.worker.attempt import AttemptGuard, EventPublisher, RecordProgress
-from g4splat.worker.lease import (
+from g4splat_shared.leases import (
     LeaseHeartbeat,
+    acquire_lease,
     guarded_update,
     lease_abandoned,
     lease_is,
     new_holder,
     take_over_dead_local_holder,
 )
+
+from g4splat.core.errors import UserError
+from g4splat.job.context import JobCanceled
+from g4splat.job.manifest import Manifest
+from g4splat.worker.attempt import AttemptGuard, EventPublisher, RecordProgress
 
 log = logging.getLogger(__name__)
 
@@ -153,7 +154,7 @@ def run_job(
         events.publish(job_id, JobEvent(type=JobEventType.STATUS, status=JobStatus.FAILED, message=WORKER_CRASHED))
         return RunOutcome(job_id, Outcome.FAILED)
     try:
-        attempt = store.acquire_lease(job_id, holder, config.lease_ttl_s)
+        attempt = acquire_lease(store, job_id, holder, config.lease_ttl_s)
     except JobNotFound:
         return RunOutcome(job_id, Outcome.MISSING)
     if attempt is None:

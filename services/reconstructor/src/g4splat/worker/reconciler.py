@@ -23,10 +23,10 @@ from datetime import timedelta
 import redis
 from g4splat_shared.artifact_store import JobNotFound, JobStore
 from g4splat_shared.jobs import JobRecord, JobStatus, utc_now
+from g4splat_shared.leases import lease_abandoned
 from kombu.exceptions import OperationalError
 
 from g4splat.worker.job_runner import fail_exhausted
-from g4splat.worker.lease import lease_abandoned
 
 log = logging.getLogger(__name__)
 
