@@ -126,7 +126,7 @@ def follow(
     while pending and time.monotonic() < deadline:
         still = []
         for job_id in pending:
-            response = timed(latencies, "status", lambda: client.get(f"{api}/v1/jobs/{job_id}"))
+            response = timed(latencies, "status", lambda job_id=job_id: client.get(f"{api}/v1/jobs/{job_id}"))
             if response.status_code == 404:
                 jobs[job_id] = None
                 continue

@@ -18,8 +18,9 @@ from pathlib import Path
 
 import httpx
 import pytest
-from fixtures.redis_server import _answers_ping, free_port
 from service_topology import compose_commands
+
+from fixtures.redis_server import _answers_ping, free_port
 
 VENV_BIN = Path(sys.executable).parent
 

@@ -62,7 +62,9 @@ def test_the_web_app_in_a_real_browser(service_processes, scene_zip, tmp_path):
     service.extra_env["G4SPLAT_API_KEYS"] = f"alice:{hash_api_key(ALICE)},bob:{hash_api_key(BOB)}"
     service.start_redis()
     service.start_api()
-    service.start_reconstruct_worker()
+    # The reconstruction worker starts only after the API has restarted under the page's open
+    # events stream (below): a test-preset job can finish in seconds, before a restart could
+    # interrupt its stream.
     shots = screenshot_dir(tmp_path)
     bad_file = tmp_path / "notes.txt"
     bad_file.write_text("these are notes, not a photo\n")
@@ -102,13 +104,15 @@ def test_the_web_app_in_a_real_browser(service_processes, scene_zip, tmp_path):
         page.wait_for_url("**/#/jobs/*", timeout=60_000)
         job_id = page.url.rsplit("/", 1)[-1]
         expect(page.locator("#live-mode")).to_have_text("live", timeout=30_000)
-        page.wait_for_function("Number(document.getElementById('job-progress')?.value) > 0", timeout=120_000)
-        page.screenshot(path=str(shots / "job-running.jpg"), full_page=True, quality=80)
 
-        # The API restarts under the open events stream: the page reconnects or polls meanwhile.
+        # The API restarts under the open events stream of the queued job: the page reconnects
+        # or polls meanwhile, then follows the job live again once a worker takes it.
         service.stop("api")
         page.wait_for_function("window.__modes.some((m) => m !== 'live')", timeout=30_000)
         service.start_api()
+        service.start_reconstruct_worker()
+        page.wait_for_function("Number(document.getElementById('job-progress')?.value) > 0", timeout=120_000)
+        page.screenshot(path=str(shots / "job-running.jpg"), full_page=True, quality=80)
         expect(page.locator(".badge.status-succeeded")).to_be_visible(timeout=JOB_TIMEOUT_MS)
         expect(page.locator("#job-progress-text")).to_contain_text("100 %")
         progress = page.evaluate("window.__progress")

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import pytest
-from pydantic import ValidationError
-
 from g4splat_shared.enums import Method, Preset
 from g4splat_shared.jobs import (
     InputKind,
@@ -16,6 +14,7 @@ from g4splat_shared.jobs import (
     job_id_for,
     new_job_id,
 )
+from pydantic import ValidationError
 
 
 def make_record(**changes) -> JobRecord:

@@ -13,9 +13,8 @@ from datetime import datetime
 from enum import Enum
 from typing import Any, Protocol
 
-from pydantic import BaseModel, ConfigDict, Field
-
 from g4splat_shared.jobs import JobStatus, utc_now
+from pydantic import BaseModel, ConfigDict, Field
 
 STREAM_PREFIX = "g4splat:events:"
 # A stream keeps about this many entries (older ones are trimmed) ...

@@ -18,12 +18,11 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 import numpy as np
-from PIL import Image
-from pydantic import BaseModel, ConfigDict, Field, field_validator
-
 from g4splat_shared.atomic import atomic_write_text, atomic_write_with
 from g4splat_shared.camera import Camera
 from g4splat_shared.enums import InpainterBackend
+from PIL import Image
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 INPAINT_TASK = "g4splat.inpaint"
 REQUEST_FILE = "request.json"
@@ -139,7 +138,7 @@ class InpaintRequest(BaseModel):
 
     @field_validator("references", "targets")
     @classmethod
-    def _paths_inside_store(cls, views: list) -> list:
+    def _paths_inside_store(cls, views: list[ReferenceView | TargetView]) -> list[ReferenceView | TargetView]:
         for view in views:
             for rel in (view.image, getattr(view, "mask", None)):
                 if rel is not None:
@@ -276,11 +275,11 @@ def write_request_images(root: Path, request: InpaintRequest, images: InpaintIma
     """Store the pixels of `images` at the paths `request` names."""
     if len(images.references) != len(request.references) or len(images.targets) != len(request.targets):
         raise ValueError("the images do not match the request's views")
-    for view, image in zip(request.references, images.references):
-        write_rgb_png(root, view.image, image)
-    for view, image, seen in zip(request.targets, images.targets, images.seen):
-        write_rgb_png(root, view.image, image)
-        write_mask_png(root, view.mask, seen)
+    for reference, image in zip(request.references, images.references, strict=True):
+        write_rgb_png(root, reference.image, image)
+    for target, image, seen in zip(request.targets, images.targets, images.seen, strict=True):
+        write_rgb_png(root, target.image, image)
+        write_mask_png(root, target.mask, seen)
 
 
 def read_request_images(root: Path, request: InpaintRequest) -> InpaintImages:

@@ -31,7 +31,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path, PurePosixPath
-from typing import BinaryIO
+from typing import IO
 
 from PIL import Image
 
@@ -298,7 +298,7 @@ class ByteBudget:
             raise InputRefused(413, "upload_too_large", f"the {self.what} is larger than the limit")
 
 
-def copy_limited(src: BinaryIO, dst: Path, limits: InputLimits, budget: ByteBudget, label: str) -> int:
+def copy_limited(src: IO[bytes], dst: Path, limits: InputLimits, budget: ByteBudget, label: str) -> int:
     """Copy `src` into the new file `dst` in chunks, counting what is written; returns its size.
 
     Raises:

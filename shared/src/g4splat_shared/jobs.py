@@ -10,19 +10,18 @@ from __future__ import annotations
 import hashlib
 import re
 import uuid
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from enum import Enum
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
-
 from g4splat_shared.enums import InpainterBackend, Method, Preset, StageStatus
+from pydantic import BaseModel, ConfigDict, Field
 
 JOB_ID_PATTERN = re.compile(r"^[0-9a-f]{32}$")
 
 
 def utc_now() -> datetime:
-    return datetime.now(timezone.utc)
+    return datetime.now(UTC)
 
 
 def new_job_id() -> str:

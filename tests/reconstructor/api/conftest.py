@@ -9,13 +9,12 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-from fastapi.testclient import TestClient
-
 from api_helpers import ALICE_KEY, BOB_KEY, LOOPBACK_CLIENT
+from fastapi.testclient import TestClient
+from g4splat_shared.artifact_store import JobStore
 
 from g4splat.api.app import create_app
 from g4splat.core.settings import ApiKey, Settings, hash_api_key
-from g4splat_shared.artifact_store import JobStore
 
 # Small limits so that the refusal tests stay fast.
 TEST_LIMITS = dict(

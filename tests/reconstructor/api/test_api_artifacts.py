@@ -8,9 +8,8 @@ import zipfile
 
 import numpy as np
 import pytest
-from fastapi.testclient import TestClient
-
 from api_helpers import files_field, image_bytes
+from fastapi.testclient import TestClient
 from g4splat_shared.artifact_store import JobStore, describe_artifacts
 from g4splat_shared.jobs import JobStatus
 

@@ -7,9 +7,8 @@ import json
 import zipfile
 
 import pytest
-from fastapi.testclient import TestClient
-
 from api_helpers import files_field, image_bytes, scene_zip, zip_bytes
+from fastapi.testclient import TestClient
 from g4splat_shared.artifact_store import JobStore
 
 

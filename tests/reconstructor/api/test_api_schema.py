@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from g4splat.api.app import create_app
-from g4splat.api.schemas import JobCreate
 from g4splat_shared.enums import InpainterBackend, Method, Preset
 from g4splat_shared.events import JobEventType
 from g4splat_shared.jobs import JobStatus
+
+from g4splat.api.app import create_app
+from g4splat.api.schemas import JobCreate
 
 
 def test_operation_ids_are_stable(settings):

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import json
 
-from fastapi.testclient import TestClient
-from PIL import Image
-
 from api_helpers import ALICE_KEY, BOB_KEY, auth, files_field, image_bytes, scene_zip, video_bytes, zip_bytes
+from fastapi.testclient import TestClient
 from g4splat_shared.artifact_store import JobStore
 from g4splat_shared.enums import InpainterBackend, Method, Preset
 from g4splat_shared.jobs import InputKind, JobRecord, JobStatus
+from PIL import Image
 
 
 def test_images_upload_creates_a_queued_job_and_enqueues_it_once(client: TestClient, store: JobStore, enqueued, settings):

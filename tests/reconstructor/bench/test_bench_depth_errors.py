@@ -3,7 +3,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from g4splat.bench.depth import nearest_at_size, view_errors
 from g4splat.bench._depth_sheet import (
     ERROR_CAP,
     SOURCE_COLOURS,
@@ -13,6 +12,7 @@ from g4splat.bench._depth_sheet import (
     relative_error,
     source_colours,
 )
+from g4splat.bench.depth import nearest_at_size, view_errors
 from g4splat.planes.plane_depth import DepthSource
 
 H, W = 48, 64

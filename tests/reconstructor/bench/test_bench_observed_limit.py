@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 
 import pytest
-from fixtures import box_room
 from g4splat_shared.enums import Preset
 
+from fixtures import box_room
 from g4splat.bench._observed_limit import observed_limit_run
 from g4splat.methods.reconstruct import job_config
 

@@ -99,7 +99,7 @@ def test_an_input_photo_wins_outside_planes_and_on_seen_pixels():
         [img_b, img_a], [depth_b, depth_a], [cam_b, cam_a], [lab_b, lab_a], [seen_b, np.zeros((H, W), bool)],
         reference_images=[img_p], reference_depths=[depth_p], reference_cameras=[cam_p],
     )  # fmt: skip
-    for out, img, depth, labels, cam in ((out_b, img_b, depth_b, lab_b, cam_b), (out_a, img_a, depth_a, lab_a, cam_a)):
+    for out, depth, labels, cam in ((out_b, depth_b, lab_b, cam_b), (out_a, depth_a, lab_a, cam_a)):
         sees_p, colour_p = lent(cam, depth, (img_p, depth_p, cam_p))
         off = (labels < 0) & sees_p
         assert off.sum() > 50

@@ -79,7 +79,7 @@ def test_three_loops_run_between_training_and_the_test_renders(first_run):
     assert current_surfels_path(out) == layout.loop_checkpoint(out, 3), "later stages read the last loop's surfels"
     assert (out / "mesh.ply").stat().st_size > 0
     summaries = {s.name: s.summary for s in manifest.stages}
-    for k, name in enumerate(LOOPS, start=1):
+    for name in LOOPS:
         assert summaries[name]["inpainter"] == "mock"
         assert summaries[name]["train_iterations"] == 10
         assert summaries[name]["depth_sources"] == {"plane-aware": 5}

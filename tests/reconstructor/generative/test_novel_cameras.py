@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from g4splat_shared.camera import Camera, intrinsics_from_fov
 
 from g4splat.generative.config import CameraObjective, GenerativeConfig
 from g4splat.generative.novel_cameras import (
@@ -15,7 +16,6 @@ from g4splat.generative.novel_cameras import (
     score_positions,
 )
 from g4splat.generative.visibility_grid import VisibilityGrid
-from g4splat_shared.camera import Camera, intrinsics_from_fov
 
 W, H, FOV = 64, 48, 90.0
 UP = np.array([0.0, 0.0, 1.0])

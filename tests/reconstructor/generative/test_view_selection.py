@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 
 from g4splat.generative.config import GenerativeConfig
 from g4splat.generative.view_selection import Candidate, covisibility, invisible_fraction, select_views
-from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 
 W, H = 64, 48
 WALL = 3.0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 
 from g4splat.generative.config import GenerativeConfig
 from g4splat.generative.visibility_grid import (
@@ -14,7 +15,6 @@ from g4splat.generative.visibility_grid import (
     scene_bounds,
 )
 from g4splat.generative.visibility_mask import alpha_mask, ray_sample_count, visibility_mask
-from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 
 W, H = 64, 48
 UP = np.array([0.0, 0.0, 1.0])

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fixtures.lined_box_room import BoxView, render_box, room_axes
 from g4splat.layout.config import LayoutConfig
 from g4splat.layout.manhattan import SegmentView, estimate_manhattan_frame, vanishing_points
 from g4splat.layout.orientation import Orientation
@@ -12,8 +13,6 @@ from g4splat.layout.room_depth import RoomHeights, SnapPlane
 from g4splat.layout.view_layout import view_layout, view_segments
 from g4splat.planes.config import SuperpixelConfig
 from g4splat.planes.segmentation import SuperpixelSegmenter
-
-from fixtures.lined_box_room import BoxView, render_box, room_axes
 
 YAW = 23.0
 FACE_LABEL = {

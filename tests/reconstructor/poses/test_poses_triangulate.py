@@ -4,8 +4,8 @@ import os
 
 import numpy as np
 import pytest
-from fixtures import box_room as room
 
+from fixtures import box_room as room
 from g4splat.poses.config import TriangulationConfig
 from g4splat.poses.triangulate import triangulate_known_poses
 from g4splat.poses.views import PosedView

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from fixtures import box_room
 
+from fixtures import box_room
 from g4splat.poses.alignment import RotationFrom, pose_errors
 from g4splat.poses.config import SfmConfig
 from g4splat.poses.sfm import MatchingMode, run_sfm

@@ -109,7 +109,7 @@ def test_fused_projection_matches_the_torch_projection(cpu_ext, seed, dtype):
 
     gen = torch.Generator().manual_seed(seed)
     weights = [torch.randn(getattr(ref, n).shape, generator=gen, dtype=dtype) for n in ("transforms", "means2d", "depths", "normals")]
-    for proj, leaves, offset in ((ref, leaves_t, offset_t), (got, leaves_c, offset_c)):
+    for proj in (ref, got):
         loss = sum((w * getattr(proj, n)).sum() for w, n in zip(weights, ("transforms", "means2d", "depths", "normals")))
         loss.backward()
     grad_tol = {"rtol": 1e-4, "atol": 1e-4} if dtype == torch.float32 else {"rtol": 1e-10, "atol": 1e-10}

@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 import torch
@@ -139,7 +141,7 @@ def test_checkpoint_round_trip_is_atomic(tmp_path):
     for name in SurfelModel.PARAMETER_NAMES:
         assert torch.equal(getattr(loaded, name), getattr(m, name))
     (tmp_path / "other.pt").write_bytes(b"not a checkpoint")
-    with pytest.raises(Exception):
+    with pytest.raises(pickle.UnpicklingError):
         load_checkpoint(tmp_path / "other.pt")
     torch.save({"format": "something else"}, tmp_path / "wrong.pt")
     with pytest.raises(ValueError, match="checkpoint"):

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from g4splat_shared.camera import Camera
 from g4splat_shared.scene_io.colmap_binary import read_binary_model, write_binary_model
 from g4splat_shared.scene_io.colmap_records import (
@@ -174,7 +173,7 @@ def _records_for(
         raise ValueError(f"observations for images without a camera: {sorted(unknown)[:5]}")
 
     camera_records: list[CameraRecord] = []
-    camera_ids: dict[tuple, int] = {}
+    camera_ids: dict[tuple[object, ...], int] = {}
     image_records: list[ImageRecord] = []
     index_of_point = {int(pid): i for i, pid in enumerate(points.ids.tolist())}
     tracks: list[list[tuple[int, int]]] = [[] for _ in range(len(points))]

@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import struct
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-
 from g4splat_shared.atomic import atomic_write_bytes
 from g4splat_shared.scene_io.colmap_records import (
     MODEL_IDS,
@@ -45,7 +45,7 @@ class _Reader:
         self.data = path.read_bytes()
         self.pos = 0
 
-    def unpack(self, fmt: struct.Struct) -> tuple:
+    def unpack(self, fmt: struct.Struct) -> tuple[Any, ...]:
         if self.pos + fmt.size > len(self.data):
             raise ValueError(f"{self.path}: truncated at byte {self.pos}")
         values = fmt.unpack_from(self.data, self.pos)

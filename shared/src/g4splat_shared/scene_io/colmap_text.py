@@ -10,7 +10,6 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-
 from g4splat_shared.atomic import atomic_write_text
 from g4splat_shared.scene_io.colmap_records import (
     CameraRecord,

@@ -17,9 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
-
 from g4splat_shared.camera import Camera, rigid_inverse
+from PIL import Image
 
 SEVEN_SCENES_WIDTH = 640
 SEVEN_SCENES_HEIGHT = 480

@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from g4splat_shared.camera import Camera
 from g4splat_shared.scene_io.colmap import SparsePoints, is_colmap_model, read_colmap_model
 from g4splat_shared.scene_io.images import is_image_file, oriented_size, read_rgb

@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from g4splat_shared.atomic import atomic_write_json
 from g4splat_shared.camera import Camera, Distortion, rigid_inverse
 from g4splat_shared.scene_io.images import IMAGE_SUFFIXES, oriented_size

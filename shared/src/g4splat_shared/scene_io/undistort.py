@@ -15,7 +15,6 @@ from dataclasses import dataclass, replace
 from types import ModuleType
 
 import numpy as np
-
 from g4splat_shared.camera import Camera, Distortion
 
 NEWTON_ITERATIONS = 20
@@ -112,8 +111,10 @@ def _to_pixels(xy: np.ndarray, K: np.ndarray) -> np.ndarray:
     return xy * np.diag(K)[:2] + K[:2, 2]
 
 
-def _has_distortion(camera: Camera) -> bool:
-    return camera.distortion is not None and not camera.distortion.is_zero()
+def _lens_distortion(camera: Camera) -> Distortion | None:
+    """The camera's distortion; None when it has none or all its coefficients are zero."""
+    d = camera.distortion
+    return None if d is None or d.is_zero() else d
 
 
 def undistorted_camera(camera: Camera) -> Camera:
@@ -122,15 +123,15 @@ def undistorted_camera(camera: Camera) -> Camera:
     The focal lengths are `camera`'s times the smallest factor for which every output pixel
     centre maps inside the raw image's pixel centres.
     """
-    if not _has_distortion(camera):
+    distortion = _lens_distortion(camera)
+    if distortion is None:
         return replace(camera, distortion=None)
     w, h = camera.width, camera.height
     along_x = np.linspace(0.0, w - 1.0, max(w, 2))
     along_y = np.linspace(0.0, h - 1.0, max(h, 2))
 
     def edge(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        xy = undistort_normalized(_to_normalized(np.stack([u, v], axis=1), camera.K),
-                                  camera.distortion)
+        xy = undistort_normalized(_to_normalized(np.stack([u, v], axis=1), camera.K), distortion)
         if np.isnan(xy).any():
             raise ValueError(
                 f"camera {camera.name!r}: distortion {camera.distortion} is not invertible "
@@ -166,10 +167,11 @@ def distort_points(uv: np.ndarray, camera: Camera) -> np.ndarray:
     Returns:
         [N, 2] pixel coordinates in the raw image.
     """
-    if not _has_distortion(camera):
+    distortion = _lens_distortion(camera)
+    if distortion is None:
         return np.asarray(uv, dtype=np.float64).reshape(-1, 2).copy()
     pinhole = undistorted_camera(camera)
-    xy = distort_normalized(_to_normalized(uv, pinhole.K), camera.distortion)
+    xy = distort_normalized(_to_normalized(uv, pinhole.K), distortion)
     return _to_pixels(xy, camera.K)
 
 
@@ -182,10 +184,11 @@ def undistort_points(uv: np.ndarray, camera: Camera) -> np.ndarray:
         [N, 2] pixel coordinates in the undistorted image; nan where the distortion cannot be
         inverted. A camera without distortion returns `uv` unchanged.
     """
-    if not _has_distortion(camera):
+    distortion = _lens_distortion(camera)
+    if distortion is None:
         return np.asarray(uv, dtype=np.float64).reshape(-1, 2).copy()
     pinhole = undistorted_camera(camera)
-    xy = undistort_normalized(_to_normalized(uv, camera.K), camera.distortion)
+    xy = undistort_normalized(_to_normalized(uv, camera.K), distortion)
     return _to_pixels(xy, pinhole.K)
 
 
@@ -232,7 +235,7 @@ def undistort_image(image: np.ndarray, camera: Camera) -> tuple[np.ndarray, Came
             f"image is {image.shape[1]}x{image.shape[0]} but camera {camera.name!r} is "
             f"{camera.width}x{camera.height}"
         )
-    if not _has_distortion(camera):
+    if _lens_distortion(camera) is None:
         return image, replace(camera, distortion=None)
     cv2 = _cv2()
     maps = undistortion_maps(camera)

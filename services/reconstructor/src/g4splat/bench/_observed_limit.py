@@ -34,11 +34,11 @@ def observed_limit_run(scene_dir: Path, out: Path, config: Any, seed: int) -> di
     from g4splat_shared.atomic import atomic_write_json
     from g4splat_shared.scene_io import load_scene
 
-    from g4splat.depth_init.resample import nearest_resample
     from g4splat.core.errors import UserError
+    from g4splat.depth_init.resample import nearest_resample
     from g4splat.eval.evaluate import evaluate_output
-    from g4splat.mesh.mesh_files import write_mesh_files
     from g4splat.mesh.extract import extract_mesh
+    from g4splat.mesh.mesh_files import write_mesh_files
     from g4splat.mesh.tsdf import DepthView
     from g4splat.poses.views import downscaled
 

@@ -9,11 +9,11 @@ from g4splat.depth_init.config import DepthInitConfig
 from g4splat.eval.config import EvalConfig
 from g4splat.generative.config import GenerativeConfig
 from g4splat.ingest.config import IngestConfig
+from g4splat.ingest.single_view.config import SingleViewConfig
 from g4splat.mesh.config import MeshConfig
 from g4splat.planes.config import PlanesConfig
 from g4splat.poses.config import PosesConfig
 from g4splat.render.raster_config import RasterConfig
-from g4splat.ingest.single_view.config import SingleViewConfig
 from g4splat.train.config import TrainConfig
 
 

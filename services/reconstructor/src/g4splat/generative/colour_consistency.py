@@ -160,7 +160,7 @@ def consistent_colours(
         done = np.zeros(view.depth.shape, dtype=bool)
         cache: dict[int, Correspondence] = {}
 
-        def towards(j: int) -> Correspondence:
+        def towards(j: int, view: _View = view, cache: dict[int, Correspondence] = cache) -> Correspondence:
             if j not in cache:
                 # Earlier generated views lend their corrected colours; the source views of
                 # planes never change on their planes, so the order does not matter there.

@@ -11,10 +11,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 
 from g4splat.generative.config import CameraObjective, GenerativeConfig
 from g4splat.generative.visibility_grid import VisibilityGrid
-from g4splat_shared.camera import Camera, intrinsics_from_fov, look_at
 
 # Beyond this |cos| between the view direction and up, the up vector cannot fix the roll.
 _PARALLEL_COS = 0.99

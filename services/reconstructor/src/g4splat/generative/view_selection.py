@@ -10,9 +10,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from g4splat_shared.camera import Camera
 
 from g4splat.generative.config import GenerativeConfig
-from g4splat_shared.camera import Camera
 
 
 @dataclass(frozen=True)

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
-
-from g4splat.generative.config import GenerativeConfig
 from g4splat_shared.atomic import atomic_write_with
 from g4splat_shared.camera import Camera
+
+from g4splat.generative.config import GenerativeConfig
 
 
 @dataclass(frozen=True)

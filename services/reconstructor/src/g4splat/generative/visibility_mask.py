@@ -11,10 +11,10 @@ import math
 
 import numpy as np
 import torch
+from g4splat_shared.camera import Camera
 
 from g4splat.generative.config import GenerativeConfig
 from g4splat.generative.visibility_grid import VisibilityGrid
-from g4splat_shared.camera import Camera
 
 
 def alpha_mask(alpha: np.ndarray, config: GenerativeConfig) -> np.ndarray:

@@ -52,7 +52,7 @@ class RenderTestStage:
             rgb = (np.clip(render.rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
             depth = depth_view(render, view.camera, ctx.config.mesh).depth
             png = ctx.out_dir / TEST_RENDERS_DIR / f"{view.stem}.png"
-            atomic_write_with(png, lambda tmp: Image.fromarray(rgb).save(tmp))
-            atomic_write_with(ctx.out_dir / TEST_DEPTH_DIR / f"{view.stem}.npy", lambda tmp: np.save(tmp, depth))
+            atomic_write_with(png, lambda tmp, rgb=rgb: Image.fromarray(rgb).save(tmp))
+            atomic_write_with(ctx.out_dir / TEST_DEPTH_DIR / f"{view.stem}.npy", lambda tmp, depth=depth: np.save(tmp, depth))
             coverage.append(float((depth > 0).mean()))
         return {"views": len(views.test), "backend": backend, "mean_depth_coverage": float(np.mean(coverage))}

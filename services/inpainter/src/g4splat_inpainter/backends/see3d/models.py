@@ -12,11 +12,11 @@ from torch import nn
 
 from g4splat_inpainter.backends.checkpoint import find_weights_file, load_state_dict_file
 from g4splat_inpainter.backends.quiet import quiet_loading
-from g4splat_inpainter.backends.tiny_tokenizer import write_tokenizer
 from g4splat_inpainter.backends.see3d import weights as layout
 from g4splat_inpainter.backends.see3d.config import See3DUNet
 from g4splat_inpainter.backends.see3d.sampler import ClipPreprocess, See3DModels
 from g4splat_inpainter.backends.see3d.unet import MultiViewUNet
+from g4splat_inpainter.backends.tiny_tokenizer import write_tokenizer
 from g4splat_inpainter.runtime import RuntimeOptions
 
 SIZES = ("tiny", "full")
@@ -36,8 +36,14 @@ class RandomParts:
 def random_parts(size: str, seed: int = 0, *, unet_only: bool = False, whole_clip: bool = True) -> RandomParts:
     """Randomly initialised See3D parts at `size` ('tiny' or 'full'), seeded."""
     from diffusers import AutoencoderKL
-    from transformers import CLIPConfig, CLIPModel, CLIPTextConfig, CLIPTextModel, CLIPVisionConfig
-    from transformers import CLIPVisionModelWithProjection
+    from transformers import (
+        CLIPConfig,
+        CLIPModel,
+        CLIPTextConfig,
+        CLIPTextModel,
+        CLIPVisionConfig,
+        CLIPVisionModelWithProjection,
+    )
 
     if size not in SIZES:
         raise ValueError(f"size must be one of {SIZES}, got {size!r}")

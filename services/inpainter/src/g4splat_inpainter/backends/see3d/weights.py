@@ -198,9 +198,8 @@ def _check_scheduler(folder: Path, problems: list[str]) -> None:
 
 def write_tiny_weights(folder: Path, seed: int = 0) -> None:
     """A tiny random See3D (both UNets) in the published layout."""
-    from g4splat_inpainter.backends.see3d.models import random_parts
-
     from g4splat_inpainter.backends.quiet import quiet_loading
+    from g4splat_inpainter.backends.see3d.models import random_parts
 
     folder = Path(folder)
     with quiet_loading():

@@ -20,7 +20,6 @@ from g4splat_inpainter.backends.see3d.unet import Downsample, Upsample
 from g4splat_inpainter.backends.viewcrafter.attention import SpatialTransformer, TemporalTransformer
 from g4splat_inpainter.backends.viewcrafter.config import TEXT_TOKENS, UNetConfig
 
-
 # The reference splits the image tokens per frame when there are exactly 16 per frame (a
 # constant in its code, not derived from the resampler), as the 16-frame model's 256 tokens are.
 PER_FRAME_IMAGE_TOKENS = 16
