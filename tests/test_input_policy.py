@@ -83,6 +83,9 @@ CASES: dict[str, Case] = {
     "good png set": Case(files={"a.png": PNG_A, "b.png": PNG_B}),
     "scene zip with sparse/": Case(zip=zipped(*SCENE)),
     "flat zip of images": Case(zip=zipped(("a.jpg", JPEG_A), ("b.png", PNG_A))),
+    "flat zip with a text file": Case(
+        zip=zipped(("a.jpg", JPEG_A), ("b.png", PNG_A), ("notes.txt", b"not a photo")), refused="unsupported_media_type"
+    ),
     "__MACOSX clutter skipped": Case(
         zip=zipped(("a.jpg", JPEG_A), ("b.png", PNG_A), ("__MACOSX/._a.jpg", b"fork"), (".DS_Store", b"\0"))
     ),

@@ -157,7 +157,10 @@ def _resolve_folder(folder: Path, labels: _Labels, limits: InputLimits) -> Resol
     videos = [p for p in entries if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES]
     folders = [p for p in entries if p.is_dir()]
     others = tuple(p.name for p in entries if p.is_file() and p not in photos and p not in videos)
-    _check_photos(list(photos), labels, limits)
+    # A zip of photos is what an upload is, so every file in it must be a photo, as the API
+    # rules; a folder on disk may hold other files (notes, a video next to the photos).
+    checked = [p for p in entries if p.is_file()] if labels.from_zip else list(photos)
+    _check_photos(checked, labels, limits)
     if len(photos) == 1 and not videos:
         return ResolvedInput(InputKind.SINGLE_PHOTO, photos[0], photos=photos, ignored=others)
     if photos:
