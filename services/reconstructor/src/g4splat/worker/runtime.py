@@ -31,6 +31,17 @@ def inpaint_client_for(settings: Settings, record: JobRecord) -> InpaintClient:
     return InpaintClient(transport, job_id=record.id)
 
 
+def ingest_limits(settings: Settings) -> dict[str, int | float]:
+    """The ingest section's input limits of a served job: the API's upload limits, so that the
+    worker never refuses an input the API accepted."""
+    return {
+        "max_files": settings.max_files,
+        "max_file_bytes": settings.max_file_bytes,
+        "max_image_pixels": settings.max_image_pixels,
+        "max_zip_ratio": settings.max_zip_ratio,
+    }
+
+
 def run_job_for(settings: Settings, job_id: str) -> RunOutcome:
     """One delivery of job `job_id`, with the real pipeline."""
     from g4splat.methods.reconstruct import run_reconstruction
@@ -44,6 +55,7 @@ def run_job_for(settings: Settings, job_id: str) -> RunOutcome:
         pipeline_options=lambda record: {
             "inpaint_client": inpaint_client_for(settings, record),
             "weights_dir": settings.configured_weights_dir(),
+            "overrides": {"ingest": ingest_limits(settings)},
         },
     )
 
