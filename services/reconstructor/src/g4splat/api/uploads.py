@@ -51,23 +51,11 @@ from g4splat_shared.input_policy import (
 from g4splat_shared.jobs import InputKind, JobInput
 
 from g4splat.api.errors import ApiError
-from g4splat.core.settings import Settings
 
 _SPARSE_FILES = frozenset(
     f"{stem}.{ext}" for stem in ("cameras", "images", "points3D", "rigs", "frames") for ext in ("txt", "bin")
 )
 _UNSAFE_NAME_CHARS = re.compile(r"[^A-Za-z0-9._-]+")
-
-
-def upload_limits(settings: Settings) -> InputLimits:
-    """The input policy's limits from the service settings (see `Settings` for their meaning)."""
-    return InputLimits(
-        max_files=settings.max_files,
-        max_file_bytes=settings.max_file_bytes,
-        max_total_bytes=settings.max_total_bytes,
-        max_image_pixels=settings.max_image_pixels,
-        max_zip_ratio=settings.max_zip_ratio,
-    )
 
 
 class Upload(Protocol):
@@ -244,7 +232,7 @@ def stage_upload(uploads: Sequence[Upload], staging: Path, limits: InputLimits) 
     Args:
         uploads: the uploaded files, in the order sent.
         staging: an empty folder (from `JobStore.new_staging`).
-        limits: size, count and pixel limits (`upload_limits`).
+        limits: size, count and pixel limits (`Settings.upload_limits`).
     Raises:
         ApiError: 400 empty upload, 413 over a limit, 415 a type we do not take, 422 a file
             that does not decode or a zip that is unsafe or malformed. The caller removes

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 from g4splat_shared.enums import Method, Preset
+from g4splat_shared.input_policy import InputLimits
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
@@ -114,6 +115,16 @@ class Settings(BaseSettings):
         description="CPU threads per job of a reconstruct worker (its --threads wins); unset: usable cores // "
         "concurrency.",
     )
+    def upload_limits(self) -> InputLimits:
+        """The input policy's limits of the API's uploads, which a served job's ingest keeps too."""
+        return InputLimits(
+            max_files=self.max_files,
+            max_file_bytes=self.max_file_bytes,
+            max_total_bytes=self.max_total_bytes,
+            max_image_pixels=self.max_image_pixels,
+            max_zip_ratio=self.max_zip_ratio,
+        )
+
     def configured_weights_dir(self) -> Path | None:
         """`weights_dir` when the operator set it (`G4SPLAT_WEIGHTS_DIR`, or an argument), else
         None: the stages then run their weight-free methods and say so. The one place the

@@ -34,12 +34,8 @@ def inpaint_client_for(settings: Settings, record: JobRecord) -> InpaintClient:
 def ingest_limits(settings: Settings) -> dict[str, int | float]:
     """The ingest section's input limits of a served job: the API's upload limits, so that the
     worker never refuses an input the API accepted."""
-    return {
-        "max_files": settings.max_files,
-        "max_file_bytes": settings.max_file_bytes,
-        "max_image_pixels": settings.max_image_pixels,
-        "max_zip_ratio": settings.max_zip_ratio,
-    }
+    limits = settings.upload_limits()
+    return {name: getattr(limits, name) for name in ("max_files", "max_file_bytes", "max_image_pixels", "max_zip_ratio")}
 
 
 def run_job_for(settings: Settings, job_id: str) -> RunOutcome:

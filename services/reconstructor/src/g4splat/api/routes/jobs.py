@@ -25,7 +25,7 @@ from g4splat.api.deps import (
 )
 from g4splat.api.errors import ApiError
 from g4splat.api.schemas import MAX_PAGE, JobCreate, JobForm, JobPublic, JobsPublic, error_responses
-from g4splat.api.uploads import stage_upload, upload_limits
+from g4splat.api.uploads import stage_upload
 from g4splat.core.settings import Settings
 
 log = logging.getLogger(__name__)
@@ -71,7 +71,7 @@ def _submit(
     """Validate the upload and publish the job; (record, created). Leaves nothing when refused."""
     staging = store.new_staging()
     try:
-        job_input = stage_upload(files, staging, upload_limits(settings))
+        job_input = stage_upload(files, staging, settings.upload_limits())
         if job_input.images == 1 and not job_input.posed:
             _require_single_view_inpainter(options)
         record = JobRecord(
