@@ -106,6 +106,23 @@ def test_training_is_reproducible_for_a_seed(scene, deterministic_torch):
     assert a.model.active_sh_degree == 1  # raised at iterations 8, 16, 24, capped at the model's 1
 
 
+def test_no_opacity_reset_without_iterations_left_to_recover(scene):
+    views, points, cams = scene
+    # The last iteration is a reset iteration inside the densification window (a short retrain
+    # on the train section's schedule): a reset there would end on see-through surfels.
+    cfg = TrainConfig(
+        iterations=10, densify_from=5, densify_until=15, densification_interval=1000, opacity_reset_interval=10,
+        opacity_reset_value=0.01,
+    )
+    result = train_surfels(initial_model(views, points, cams), views, cfg, seed=0, raster=TORCH)
+    assert float(result.model.opacities.max()) > 0.05
+    # With an interval left after it, the reset happens and the surfels recover from 0.01.
+    longer = cfg.model_copy(update={"iterations": 20})
+    reset = train_surfels(initial_model(views, points, cams), views, longer, seed=0, raster=TORCH)
+    assert float(reset.model.opacities.max()) < float(result.model.opacities.max())
+    assert float(reset.model.opacities.max()) > 0.01
+
+
 def test_structure_loss_pulls_depth_to_the_supervision(scene):
     views, points, cams = scene
     # Supervision says the plane is 0.2 closer to the cameras than the surfels start.

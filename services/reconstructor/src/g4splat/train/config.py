@@ -166,7 +166,10 @@ class TrainConfig(BaseModel):
         description="After the first opacity reset, prune surfels larger than this x extent.",
     )
     opacity_reset_interval: int = Field(
-        3000, ge=1, description="Every this many iterations (while densifying) opacities are reset."
+        3000,
+        ge=1,
+        description="Every this many iterations (while densifying) opacities are reset, but never with fewer "
+        "than this many iterations left to recover.",
     )
     opacity_reset_value: float = Field(
         0.01, gt=0.0, lt=1.0, description="Opacity reset clamps opacities to at most this."

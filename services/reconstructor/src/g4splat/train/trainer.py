@@ -357,7 +357,10 @@ def train_surfels(
                         prune_large=it > c.opacity_reset_interval, generator=generator,
                     )  # fmt: skip
                     reports.append(report)
-                if it % c.opacity_reset_interval == 0:
+                # A reset leaves every surfel nearly transparent; one that fewer than an interval of
+                # iterations follow (a short retrain on the train section's schedule) could not be
+                # undone and would end training on see-through surfels.
+                if it % c.opacity_reset_interval == 0 and c.iterations - it >= c.opacity_reset_interval:
                     reset_opacity(optimizer, model, c.opacity_reset_value)
             optimizer.step()
             optimizer.zero_grad()
