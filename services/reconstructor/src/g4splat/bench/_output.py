@@ -6,6 +6,7 @@ import json
 import os
 import platform
 import sys
+from pathlib import Path
 from typing import Any
 
 
@@ -18,8 +19,12 @@ def machine() -> dict[str, Any]:
     }
 
 
-def emit(benchmark: str, results: Any, **extra: Any) -> None:
+def emit(benchmark: str, results: Any, *, out: Path | None = None, **extra: Any) -> None:
+    """Print the benchmark's JSON document to stdout, and also write it to `out` when given."""
     doc = {"benchmark": benchmark, "machine": machine(), **extra, "results": results}
-    json.dump(doc, sys.stdout, indent=2)
-    sys.stdout.write("\n")
+    text = json.dumps(doc, indent=2) + "\n"
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
+    sys.stdout.write(text)
     sys.stdout.flush()

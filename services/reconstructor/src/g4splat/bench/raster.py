@@ -17,10 +17,15 @@ import subprocess
 import sys
 import time
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from g4splat.bench._output import emit
 from g4splat.core.errors import UserError
+
+if TYPE_CHECKING:
+    from torch import Tensor
+
+    from g4splat.render.output import RasterOutput
 
 _WORKER_FLAG = "--worker-case"
 
@@ -155,6 +160,23 @@ def _current_rss_bytes() -> int:
         return _maxrss_bytes()
 
 
+def touch_outputs(out: RasterOutput, weights: list[float]) -> Tensor:
+    """A scalar that depends on every image the rasterizer outputs, so its backward runs in full.
+
+    Args:
+        out: a render; weights: six positive weights (rgb, expected and median depth,
+            distortion, world normals, alpha), random so that no gradient cancels.
+    """
+    return (
+        weights[0] * out.rgb.mean()
+        + weights[1] * out.depth_expected.mean()
+        + weights[2] * out.depth_median.mean()
+        + weights[3] * out.distortion.mean()
+        + weights[4] * out.normals_world.mean()
+        + weights[5] * out.alpha.mean()
+    )
+
+
 def measure_case(case: Case) -> dict[str, Any]:
     """Time `case` in this process; returns a JSON-able record."""
     import torch
@@ -181,15 +203,7 @@ def measure_case(case: Case) -> dict[str, Any]:
 
     def iteration() -> Any:
         out = rasterize_surfels(*params, w2c, K, case.width, case.height, backend=case.backend, config=config)
-        loss = (
-            weights[0] * out.rgb.mean()
-            + weights[1] * out.depth_expected.mean()
-            + weights[2] * out.depth_median.mean()
-            + weights[3] * out.distortion.mean()
-            + weights[4] * out.normals_world.mean()
-            + weights[5] * out.alpha.mean()
-        )
-        loss.backward()
+        touch_outputs(out, weights).backward()
         for p in params:
             p.grad = None
         sync()
