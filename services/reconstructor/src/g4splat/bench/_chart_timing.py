@@ -59,7 +59,9 @@ def time_chart_parts(
     w2c[:, :3, 3] *= scale
     initial = torch.from_numpy(start * scale).float()
     chart_points = [
-        ChartPoints(uv=torch.from_numpy(np.asarray(uv, np.float32)), depth=torch.from_numpy(np.asarray(z, np.float32) * scale))
+        ChartPoints(
+            uv=torch.from_numpy(np.asarray(uv, np.float32)), depth=torch.from_numpy(np.asarray(z, np.float32) * scale)
+        )
         for uv, z in points
     ]
     model = ChartDeformation(

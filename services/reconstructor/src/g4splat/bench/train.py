@@ -22,10 +22,14 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from g4splat.bench._output import emit
 from g4splat.core.errors import UserError
+
+if TYPE_CHECKING:
+    from g4splat.charts.config import ChartsConfig
+    from g4splat.render.surfel_model import SurfelModel
 
 CONFIGURATIONS = ("2dgs", "structure", "generated")
 _CHART_VIEWS = 5
@@ -34,7 +38,9 @@ _CHART_POINTS_PER_VIEW = 300
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("train", help="a training iteration's parts vs the rasterizer alone, and a chart iteration")
+    parser = subparsers.add_parser(
+        "train", help="a training iteration's parts vs the rasterizer alone, and a chart iteration"
+    )
     parser.add_argument("--width", type=int, default=320, help="image width (default 320, the cpu preset's)")
     parser.add_argument("--height", type=int, default=240, help="image height (default 240)")
     parser.add_argument("--surfels", type=int, default=10_000, help="surfel count (default 10000)")
@@ -42,16 +48,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--warmup", type=int, default=1, help="untimed repeats first")
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     parser.add_argument("--seed", type=int, default=0, help="scene seed")
+    parser.add_argument(
+        "--chart-resolution", type=int, default=0, help="charts' longer side in pixels (0: the cpu preset's)"
+    )
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    if min(args.width, args.height, args.surfels, args.iterations) < 1 or args.warmup < 0 or args.threads < 0:
+    if min(args.width, args.height, args.surfels, args.iterations) < 1 or min(args.warmup, args.threads) < 0:
         raise UserError(
             "--width, --height, --surfels and --iterations must be >= 1, --warmup and --threads >= 0",
             "bad_bench_args",
         )
+    if args.chart_resolution < 0 or 0 < args.chart_resolution < 8:
+        raise UserError("--chart-resolution must be 0 (the preset's) or at least 8", "bad_bench_args")
     import torch
 
     if args.threads > 0:
@@ -66,13 +77,19 @@ def run(args: argparse.Namespace) -> int:
         "torch_threads": torch.get_num_threads(),
         "backend": "cpu",
     }
-    results = measure(args.width, args.height, args.surfels, warmup=args.warmup, repeats=args.iterations, seed=args.seed)
+    results = measure(
+        args.width, args.height, args.surfels,
+        warmup=args.warmup, repeats=args.iterations, seed=args.seed, chart_resolution=args.chart_resolution,
+    )  # fmt: skip
     emit("train", results, out=args.out, settings=settings)
     return 0
 
 
-def measure(width: int, height: int, surfels: int, *, warmup: int, repeats: int, seed: int) -> dict[str, Any]:
-    """The benchmark's results (see the module docstring); times in ms."""
+def measure(
+    width: int, height: int, surfels: int, *, warmup: int, repeats: int, seed: int, chart_resolution: int = 0
+) -> dict[str, Any]:
+    """The benchmark's results (see the module docstring); times in ms. `chart_resolution` 0
+    keeps the cpu preset's chart resolution."""
     import torch
 
     from g4splat.bench import _train_scene as scene
@@ -89,13 +106,15 @@ def measure(width: int, height: int, surfels: int, *, warmup: int, repeats: int,
         raise UserError(f"bench train needs the native cpu rasterizer: {'; '.join(notes)}", "bench_backend_unavailable")
     target = scene.main_target(width, height, surfels, seed)
 
-    def make_model():
+    def make_model() -> SurfelModel:
         return scene.model_to_train(surfels, width, height, seed, preset.train.sh_degree)
 
     views = {
         "2dgs": scene.train_view(target, structure=False),
         "structure": scene.train_view(target, structure=True),
-        "generated": scene.train_view(target, structure=True, weight=preset.generative.generated_rgb_weight, given_normals=True),
+        "generated": scene.train_view(
+            target, structure=True, weight=preset.generative.generated_rgb_weight, given_normals=True
+        ),
     }
     weights = (torch.rand(6, generator=torch.Generator().manual_seed(seed)) + 0.5).tolist()
     common = {"warmup": warmup, "repeats": repeats}
@@ -127,15 +146,20 @@ def measure(width: int, height: int, surfels: int, *, warmup: int, repeats: int,
             **timing.time_component(lambda: surface_normals(unproject_depth(depth, K)).sum(), **common),
         },
     }
+    charts = preset.charts
+    if chart_resolution:
+        charts = charts.model_copy(update={"resolution": chart_resolution})
     return {
         "raster_ms": raster_ms,
         "configurations": configurations,
         "components": components,
-        "charts": _measure_charts(width, height, preset.charts, seed=seed, **common),
+        "charts": _measure_charts(width, height, charts, seed=seed, **common),
     }
 
 
-def _measure_charts(width: int, height: int, charts_config, *, warmup: int, repeats: int, seed: int) -> dict[str, Any]:
+def _measure_charts(
+    width: int, height: int, charts_config: ChartsConfig, *, warmup: int, repeats: int, seed: int
+) -> dict[str, Any]:
     """One chart iteration at the preset's chart resolution (longer side), views of the bench room."""
     import numpy as np
     import torch
@@ -155,4 +179,4 @@ def _measure_charts(width: int, height: int, charts_config, *, warmup: int, repe
     common = {"warmup": warmup, "repeats": repeats, "seed": seed}
     parts = timing.time_chart_parts(depth, cameras, points, charts_config, **common)
     whole = timing.time_chart_whole(depth, cameras, points, charts_config, **common)
-    return {"width": cw, "height": ch, "views": _CHART_VIEWS, **timing.chart_summary(parts, whole)}
+    return {"resolution": side, "width": cw, "height": ch, "views": _CHART_VIEWS, **timing.chart_summary(parts, whole)}
