@@ -97,3 +97,14 @@ def test_stdout_carries_the_same_document(tmp_path, capsys):
 def test_bad_arguments_are_refused(flag, value, capsys):
     assert main(["bench", "train", flag, value]) != 0
     assert "error" in capsys.readouterr().err
+
+
+def test_only_charts_times_the_chart_iteration_alone(tmp_path):
+    out = tmp_path / "charts.json"
+    argv = ["bench", "train", "--only", "charts", "--iterations", "1", "--warmup", "0",
+            "--chart-resolution", "16", "--threads", "1", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    doc = json.loads(out.read_text())
+    assert doc["settings"]["sections"] == ["charts"]
+    assert set(doc["results"]) == {"charts"}
+    assert set(doc["results"]["charts"]["parts_ms"]) == set(CHART_PARTS)

@@ -14,13 +14,15 @@ surfels) it times, on the native CPU rasterizer:
   `losses` and `backward`, the second inside `render` and `backward`);
 - charts: one chart-alignment iteration at the `cpu` preset's chart resolution, by part and whole.
 
-Every figure is a median over `--iterations` repeats after `--warmup` untimed ones.
+Every figure is a median over `--iterations` repeats after `--warmup` untimed ones. `--only
+train` or `--only charts` times one section alone.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -32,6 +34,7 @@ if TYPE_CHECKING:
     from g4splat.render.surfel_model import SurfelModel
 
 CONFIGURATIONS = ("2dgs", "structure", "generated")
+SECTIONS = ("train", "charts")
 _CHART_VIEWS = 5
 _CHART_SCENE_SURFELS = 20_000
 _CHART_POINTS_PER_VIEW = 300
@@ -50,6 +53,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, default=0, help="scene seed")
     parser.add_argument(
         "--chart-resolution", type=int, default=0, help="charts' longer side in pixels (0: the cpu preset's)"
+    )
+    parser.add_argument(
+        "--only", choices=SECTIONS, default=None, help="time only this section (train: raster, configurations, "
+        "components; charts: the chart iteration); default both"
     )
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     parser.set_defaults(func=run)
@@ -76,20 +83,47 @@ def run(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "torch_threads": torch.get_num_threads(),
         "backend": "cpu",
+        "sections": list(SECTIONS) if args.only is None else [args.only],
     }
     results = measure(
         args.width, args.height, args.surfels,
         warmup=args.warmup, repeats=args.iterations, seed=args.seed, chart_resolution=args.chart_resolution,
+        sections=settings["sections"],
     )  # fmt: skip
     emit("train", results, out=args.out, settings=settings)
     return 0
 
 
 def measure(
-    width: int, height: int, surfels: int, *, warmup: int, repeats: int, seed: int, chart_resolution: int = 0
+    width: int,
+    height: int,
+    surfels: int,
+    *,
+    warmup: int,
+    repeats: int,
+    seed: int,
+    chart_resolution: int = 0,
+    sections: Sequence[str] = SECTIONS,
 ) -> dict[str, Any]:
     """The benchmark's results (see the module docstring); times in ms. `chart_resolution` 0
-    keeps the cpu preset's chart resolution."""
+    keeps the cpu preset's chart resolution; `sections` picks among `SECTIONS` (the results
+    hold only their keys)."""
+    from g4splat.config.presets import resolve_config
+
+    preset = resolve_config("cpu")
+    results: dict[str, Any] = {}
+    if "train" in sections:
+        results.update(_measure_train(width, height, surfels, warmup=warmup, repeats=repeats, seed=seed))
+    if "charts" in sections:
+        charts = preset.charts
+        if chart_resolution:
+            charts = charts.model_copy(update={"resolution": chart_resolution})
+        results["charts"] = _measure_charts(width, height, charts, warmup=warmup, repeats=repeats, seed=seed)
+    return results
+
+
+def _measure_train(width: int, height: int, surfels: int, *, warmup: int, repeats: int, seed: int) -> dict[str, Any]:
+    """The rasterizer alone, each loss configuration by part and whole, and the components."""
     import torch
 
     from g4splat.bench import _train_scene as scene
@@ -146,15 +180,7 @@ def measure(
             **timing.time_component(lambda: surface_normals(unproject_depth(depth, K)).sum(), **common),
         },
     }
-    charts = preset.charts
-    if chart_resolution:
-        charts = charts.model_copy(update={"resolution": chart_resolution})
-    return {
-        "raster_ms": raster_ms,
-        "configurations": configurations,
-        "components": components,
-        "charts": _measure_charts(width, height, charts, seed=seed, **common),
-    }
+    return {"raster_ms": raster_ms, "configurations": configurations, "components": components}
 
 
 def _measure_charts(
