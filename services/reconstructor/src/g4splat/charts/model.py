@@ -12,12 +12,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor, nn
 
-from g4splat.geometry.projection import pixel_grid, to_grid
+from g4splat.charts.blocked_mlp import blocked_mlp, linear_layers
+from g4splat.geometry.projection import pixel_grid
 
 
 @dataclass(frozen=True)
@@ -114,12 +115,21 @@ class ChartDeformation(nn.Module):
                 nn.init.zeros_(layer.bias)
 
         uv = pixel_grid(h, w)
-        self.register_buffer("grid", to_grid(uv, h, w)[None].expand(n, h, w, 2).contiguous())
+        # The grids are sampled at the same pixel centres every iteration: bilinear sampling
+        # (grid_sample, border padding, align_corners False) is then a fixed separable linear map.
+        for k, g in enumerate(self.grids):
+            self.register_buffer(f"interpolation_y{k}", _interpolation_matrix(h, g.shape[2]))  # [H, h_k]
+            self.register_buffer(f"interpolation_x{k}", _interpolation_matrix(w, g.shape[3]))  # [W, w_k]
         coords = depth_bin_coordinates(depth.detach(), depth_bins)
         lower = coords.floor().long().clamp(max=depth_bins - 1)
-        self.register_buffer("bin_lower", lower)
-        self.register_buffer("bin_upper", (lower + 1).clamp(max=depth_bins - 1))
-        self.register_buffer("bin_frac", coords - lower.to(coords.dtype))
+        upper = (lower + 1).clamp(max=depth_bins - 1)
+        frac = coords - lower.to(coords.dtype)
+        # Each pixel's two depth bins as rows of the [N * bins, F] table, with their weights.
+        first_row = (torch.arange(n) * depth_bins)[:, None, None]
+        self.register_buffer("bin_lower_row", (lower + first_row).reshape(-1))
+        self.register_buffer("bin_upper_row", (upper + first_row).reshape(-1))
+        self.register_buffer("bin_lower_weight", (1.0 - frac).reshape(-1, 1))
+        self.register_buffer("bin_upper_weight", frac.reshape(-1, 1))
         rays = torch.cat([uv, torch.ones_like(uv[..., :1])], dim=-1)
         ray_norm = torch.einsum("nij,hwj->nhwi", torch.linalg.inv(K.to(torch.float64)), rays.double()).norm(dim=-1)
         self.register_buffer("ray_norm", ray_norm.to(depth.dtype))
@@ -134,20 +144,56 @@ class ChartDeformation(nn.Module):
 
     def features(self) -> Tensor:
         """[N, H, W, F] grid features plus depth encoding, per pixel."""
-        sampled = [
-            F.grid_sample(g, self.grid, mode="bilinear", padding_mode="border", align_corners=False)
-            for g in self.grids
-        ]
-        grid_features = torch.cat(sampled, dim=1).permute(0, 2, 3, 1)  # [N, H, W, F]
-        n = self.depth_encoding.shape[0]
-        table = self.depth_encoding
-        index = torch.arange(n, device=table.device)[:, None, None]
-        lo = table[index, self.bin_lower]
-        hi = table[index, self.bin_upper]
-        frac = self.bin_frac[..., None]
-        return grid_features + (1.0 - frac) * lo + frac * hi
+        n, h, w = self.initial_depth.shape
+        sampled = []
+        for k, g in enumerate(self.grids):
+            ay, ax = getattr(self, f"interpolation_y{k}"), getattr(self, f"interpolation_x{k}")
+            along_x = torch.matmul(ax, g.permute(0, 2, 3, 1))  # [N, h_g, W, C]
+            sampled.append(torch.matmul(ay, along_x.reshape(n, g.shape[2], -1)).reshape(n, h, w, -1))
+        encoding = _BinInterpolation.apply(
+            self.depth_encoding.reshape(-1, self.depth_encoding.shape[-1]),
+            self.bin_lower_row, self.bin_upper_row, self.bin_lower_weight, self.bin_upper_weight,
+        )  # fmt: skip
+        return torch.cat(sampled, dim=-1) + encoding.reshape(n, h, w, -1)
 
     def forward(self) -> ChartState:
-        offset = self.deformation_radius * self.mlp(self.features())[..., 0]  # along the ray
+        features = self.features()
+        n, h, w, f = features.shape
+        offset = self.deformation_radius * blocked_mlp(features.reshape(-1, f), linear_layers(self.mlp)).reshape(n, h, w)
         depth = self.initial_depth + offset / self.ray_norm
         return ChartState(depth=depth, confidence=1.0 + torch.exp(self.confidence_logit))
+
+
+class _BinInterpolation(torch.autograd.Function):
+    """rows [P, F] = w_lo table[lo] + w_hi table[hi], with the table's gradient by index_add
+    (autograd's gather backward accumulates through a slower sorted scatter)."""
+
+    @staticmethod
+    def forward(ctx: Any, table: Tensor, lo: Tensor, hi: Tensor, w_lo: Tensor, w_hi: Tensor) -> Tensor:
+        ctx.save_for_backward(lo, hi, w_lo, w_hi)
+        ctx.rows = table.shape[0]
+        out = table.index_select(0, lo).mul_(w_lo)
+        return out.addcmul_(table.index_select(0, hi), w_hi)
+
+    @staticmethod
+    def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, ...]:
+        lo, hi, w_lo, w_hi = ctx.saved_tensors
+        table = grad.new_zeros(ctx.rows, grad.shape[1])
+        table.index_add_(0, lo, grad * w_lo).index_add_(0, hi, grad * w_hi)
+        return table, None, None, None, None
+
+
+def _interpolation_matrix(size: int, cells: int) -> Tensor:
+    """[size, cells] float32: bilinear weights of `cells` grid cells at `size` pixel centres.
+
+    As grid_sample with align_corners False and border padding: pixel p sits at cell
+    coordinate (p + 0.5) cells / size - 0.5, clamped to [0, cells - 1].
+    """
+    x = ((torch.arange(size, dtype=torch.float64) + 0.5) * cells / size - 0.5).clamp(0.0, cells - 1)
+    lower = x.floor().long().clamp(max=cells - 1)
+    upper = (lower + 1).clamp(max=cells - 1)
+    frac = x - lower.double()
+    weights = torch.zeros(size, cells, dtype=torch.float64)
+    weights.scatter_add_(1, lower[:, None], (1.0 - frac)[:, None])
+    weights.scatter_add_(1, upper[:, None], frac[:, None])
+    return weights.float()
