@@ -10,10 +10,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor
 
-from g4splat.geometry.depth import mean_curvature, normals_from_depth, unproject_depth
-from g4splat.geometry.projection import backproject, inside_image, project, sample_map
+from g4splat.charts.structure import batched_curvature, batched_normals, chart_rays
+from g4splat.geometry.projection import backproject, inside_image, sample_map, to_grid
 
 
 @dataclass(frozen=True)
@@ -73,20 +74,13 @@ def chart_structure(depth: Tensor, K: Tensor) -> ChartStructure:
     Args:
         depth: [N, H, W] > 0; K: [N, 3, 3].
     """
-    normals, normals_ok, curvature, curvature_ok = [], [], [], []
-    for i in range(depth.shape[0]):
-        valid = torch.isfinite(depth[i]) & (depth[i] > 0)
-        n, n_ok = normals_from_depth(depth[i], K[i], valid)
-        points = unproject_depth(torch.where(valid, depth[i], torch.ones_like(depth[i])), K[i])
-        k, k_ok = mean_curvature(n, points, n_ok)
-        focal = torch.sqrt(K[i, 0, 0] * K[i, 1, 1]).to(depth)
-        normals.append(n)
-        normals_ok.append(n_ok)
-        curvature.append(k * depth[i] / focal)
-        curvature_ok.append(k_ok)
-    return ChartStructure(
-        torch.stack(normals), torch.stack(normals_ok), torch.stack(curvature), torch.stack(curvature_ok)
-    )
+    valid = torch.isfinite(depth) & (depth > 0)
+    rays = chart_rays(depth.shape[1], depth.shape[2], K).to(depth)
+    points = rays * torch.where(valid, depth, torch.ones_like(depth))[..., None]
+    normals, normals_ok = batched_normals(points, rays, valid)
+    curvature, curvature_ok = batched_curvature(normals, points, normals_ok)
+    focal = torch.sqrt(K[:, 0, 0] * K[:, 1, 1]).to(depth)[:, None, None]
+    return ChartStructure(normals, normals_ok, curvature * depth / focal, curvature_ok)
 
 
 def normal_structure_loss(current: ChartStructure, initial: ChartStructure) -> Tensor:
@@ -120,16 +114,22 @@ def cross_chart_depth_errors(depth: Tensor, K: Tensor, world_to_camera: Tensor) 
         X_ip in front of j and inside its image.
     """
     n, h, w = depth.shape
-    points = backproject(depth, K, world_to_camera)  # [N, H, W, 3]
-    errors, seen = [], []
-    for j in range(n):
-        uv, z = project(points, K[j], world_to_camera[j])
-        inside = (z > 1e-6) & inside_image(uv, h, w)
-        sampled = sample_map(depth[j], uv)
-        error = (z - sampled).abs()
-        errors.append(torch.where(inside, error, torch.zeros_like(error)))
-        seen.append(inside)
-    return torch.stack(errors), torch.stack(seen)
+    points = backproject(depth, K, world_to_camera)  # [N (source), H, W, 3]
+    # Every source point in every target camera at once: [N (target), N (source), H, W, 3].
+    R = world_to_camera[:, :3, :3].to(points)
+    t = world_to_camera[:, :3, 3].to(points)
+    cam = torch.einsum("ihwb,jab->jihwa", points, R) + t[:, None, None, None, :]
+    z = cam[..., 2]
+    safe_z = torch.where(z.abs() > 1e-12, z, torch.full_like(z, 1e-12))
+    Kt = K.to(points)[:, None, None, None]  # [N, 1, 1, 1, 3, 3], per target
+    u = Kt[..., 0, 0] * cam[..., 0] / safe_z + Kt[..., 0, 1] * cam[..., 1] / safe_z + Kt[..., 0, 2]
+    v = Kt[..., 1, 1] * cam[..., 1] / safe_z + Kt[..., 1, 2]
+    uv = torch.stack([u, v], dim=-1)
+    inside = (z > 1e-6) & inside_image(uv, h, w)
+    grid = to_grid(uv.reshape(n, n * h, w, 2), h, w)
+    sampled = F.grid_sample(depth[:, None], grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    error = (z - sampled.reshape(n, n, h, w)).abs()
+    return torch.where(inside, error, torch.zeros_like(error)), inside
 
 
 def initial_matches(depth: Tensor, K: Tensor, world_to_camera: Tensor, threshold: float) -> Tensor:

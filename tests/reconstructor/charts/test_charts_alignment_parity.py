@@ -1,0 +1,52 @@
+"""All-pairs chart disagreement in one batch against the loop over target charts it replaced."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from charts_analytic import wall_camera, wall_depth
+
+from g4splat.charts.losses import alignment_loss, cross_chart_depth_errors
+from g4splat.geometry.projection import backproject, camera_tensors, inside_image, project, sample_map
+
+
+def _reference(depth: torch.Tensor, K: torch.Tensor, w2c: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    n, h, w = depth.shape
+    points = backproject(depth, K, w2c)
+    errors, seen = [], []
+    for j in range(n):
+        uv, z = project(points, K[j], w2c[j])
+        inside = (z > 1e-6) & inside_image(uv, h, w)
+        error = (z - sample_map(depth[j], uv)).abs()
+        errors.append(torch.where(inside, error, torch.zeros_like(error)))
+        seen.append(inside)
+    return torch.stack(errors), torch.stack(seen)
+
+
+def _inputs() -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    cams = [wall_camera(x, yaw_degrees=yaw) for x, yaw in ((0.0, 0.0), (0.4, 12.0), (-0.7, -20.0))]
+    K, w2c = camera_tensors(cams)
+    bumps = 0.05 * torch.rand(3, cams[0].height, cams[0].width, generator=torch.Generator().manual_seed(0))
+    depth = torch.from_numpy(np.stack([wall_depth(c) for c in cams])).float() + bumps
+    return depth, K, w2c
+
+
+def test_batched_errors_match_the_loop_over_targets():
+    depth, K, w2c = _inputs()
+    errors, seen = cross_chart_depth_errors(depth, K, w2c)
+    ref_errors, ref_seen = _reference(depth, K, w2c)
+    assert torch.equal(seen, ref_seen)
+    assert 0.1 < float(seen.float().mean()) < 1.0, "some pixels project outside the other charts"
+    assert torch.allclose(errors, ref_errors, atol=1e-6)
+
+
+def test_alignment_gradient_matches_the_loop_over_targets():
+    depth, K, w2c = _inputs()
+    depth.requires_grad_()
+    matches = torch.rand(3, 3, *depth.shape[1:], generator=torch.Generator().manual_seed(1)) > 0.3
+    (fast,) = torch.autograd.grad(alignment_loss(depth, K, w2c, matches), depth)
+    errors, seen = _reference(depth, K, w2c)
+    reference = torch.where(matches & seen, errors, torch.zeros_like(errors)).mean()
+    (slow,) = torch.autograd.grad(reference, depth)
+    assert float(slow.abs().max()) > 0
+    assert torch.allclose(fast, slow, rtol=1e-4, atol=1e-6 * float(slow.abs().max()))
