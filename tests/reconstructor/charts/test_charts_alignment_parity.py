@@ -37,7 +37,13 @@ def test_batched_errors_match_the_loop_over_targets():
     ref_errors, ref_seen = _reference(depth, K, w2c)
     assert torch.equal(seen, ref_seen)
     assert 0.1 < float(seen.float().mean()) < 1.0, "some pixels project outside the other charts"
-    assert torch.allclose(errors, ref_errors, atol=1e-6)
+    # float32 round-off of the projected pixel times the bumpy depth's slope (errors up to ~2).
+    assert torch.allclose(errors, ref_errors, atol=5e-5)
+    # The composed projection is the same map: in float64 the two agree to round-off.
+    errors64, seen64 = cross_chart_depth_errors(depth.double(), K.double(), w2c.double())
+    ref_errors64, ref_seen64 = _reference(depth.double(), K.double(), w2c.double())
+    assert torch.equal(seen64, ref_seen64)
+    assert torch.allclose(errors64, ref_errors64, atol=1e-10)
 
 
 def test_alignment_gradient_matches_the_loop_over_targets():

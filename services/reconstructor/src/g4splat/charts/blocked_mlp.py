@@ -17,8 +17,8 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-BLOCK_ROWS = 4096
-"""Rows per block: a 4096 x 64 float32 block is 1 MiB, within a core's L2 cache."""
+BLOCK_ROWS = 2048
+"""Rows per block: a 2048 x 64 float32 block is 512 KiB, within a core's L2 cache."""
 
 
 def _hidden(x: Tensor, weights: Sequence[Tensor], biases: Sequence[Tensor]) -> list[Tensor]:

@@ -14,7 +14,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from g4splat.charts.structure import batched_curvature, batched_normals, chart_rays
-from g4splat.geometry.projection import backproject, inside_image, sample_map, to_grid
+from g4splat.geometry.projection import inside_image, pixel_grid, sample_map, to_grid
 
 
 @dataclass(frozen=True)
@@ -114,17 +114,23 @@ def cross_chart_depth_errors(depth: Tensor, K: Tensor, world_to_camera: Tensor) 
         X_ip in front of j and inside its image.
     """
     n, h, w = depth.shape
-    points = backproject(depth, K, world_to_camera)  # [N (source), H, W, 3]
-    # Every source point in every target camera at once: [N (target), N (source), H, W, 3].
-    R = world_to_camera[:, :3, :3].to(points)
-    t = world_to_camera[:, :3, 3].to(points)
-    cam = torch.einsum("ihwb,jab->jihwa", points, R) + t[:, None, None, None, :]
-    z = cam[..., 2]
+    # Chart i's pixel at depth d lands in camera j at d A[j, i, p] + c[j, i] (rows: K_j's first
+    # two rows times the camera point, then its z): A and c do not depend on the depths, so each
+    # call is one multiply-add over all pairs instead of a lift to the world and N projections.
+    K64, w2c = K.double(), world_to_camera.double()
+    R, t = w2c[:, :3, :3], w2c[:, :3, 3]
+    relative = R[:, None] @ R.transpose(-1, -2)[None]  # [j, i, 3, 3]: camera i to camera j
+    rows = K64.clone()
+    rows[:, 2] = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
+    M = rows[:, None] @ relative
+    c = (rows[:, None] @ (t[:, None, :, None] - relative @ t[None, :, :, None]))[..., 0]  # [j, i, 3]
+    uv1 = torch.cat([pixel_grid(h, w, torch.float64), torch.ones(h, w, 1, dtype=torch.float64)], dim=-1)
+    rays = torch.einsum("iab,hwb->ihwa", torch.linalg.inv(K64), uv1.to(K64.device))
+    A = torch.einsum("jiab,ihwb->jihwa", M, rays).to(depth)
+    p = depth[None, ..., None] * A + c[:, :, None, None, :].to(depth)  # [N (target), N (source), H, W, 3]
+    z = p[..., 2]
     safe_z = torch.where(z.abs() > 1e-12, z, torch.full_like(z, 1e-12))
-    Kt = K.to(points)[:, None, None, None]  # [N, 1, 1, 1, 3, 3], per target
-    u = Kt[..., 0, 0] * cam[..., 0] / safe_z + Kt[..., 0, 1] * cam[..., 1] / safe_z + Kt[..., 0, 2]
-    v = Kt[..., 1, 1] * cam[..., 1] / safe_z + Kt[..., 1, 2]
-    uv = torch.stack([u, v], dim=-1)
+    uv = p[..., :2] / safe_z[..., None]
     inside = (z > 1e-6) & inside_image(uv, h, w)
     grid = to_grid(uv.reshape(n, n * h, w, 2), h, w)
     sampled = F.grid_sample(depth[:, None], grid, mode="bilinear", padding_mode="zeros", align_corners=False)
