@@ -121,7 +121,7 @@ def cross_chart_depth_errors(depth: Tensor, K: Tensor, world_to_camera: Tensor) 
     R, t = w2c[:, :3, :3], w2c[:, :3, 3]
     relative = R[:, None] @ R.transpose(-1, -2)[None]  # [j, i, 3, 3]: camera i to camera j
     rows = K64.clone()
-    rows[:, 2] = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
+    rows[:, 2] = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64, device=K.device)
     M = rows[:, None] @ relative
     c = (rows[:, None] @ (t[:, None, :, None] - relative @ t[None, :, :, None]))[..., 0]  # [j, i, 3]
     uv1 = torch.cat([pixel_grid(h, w, torch.float64), torch.ones(h, w, 1, dtype=torch.float64)], dim=-1)
