@@ -6,7 +6,7 @@ import numpy as np
 import torch
 from charts_analytic import wall_camera, wall_depth
 
-from g4splat.charts.losses import alignment_loss, cross_chart_depth_errors
+from g4splat.charts.losses import alignment_loss, cross_chart_depth_errors, pair_projection
 from g4splat.geometry.projection import backproject, camera_tensors, inside_image, project, sample_map
 
 
@@ -56,3 +56,10 @@ def test_alignment_gradient_matches_the_loop_over_targets():
     (slow,) = torch.autograd.grad(reference, depth)
     assert float(slow.abs().max()) > 0
     assert torch.allclose(fast, slow, rtol=1e-4, atol=1e-6 * float(slow.abs().max()))
+
+
+def test_a_precomputed_projection_gives_the_same_errors():
+    depth, K, w2c = _inputs()
+    projection = pair_projection(K, w2c, depth.shape[1], depth.shape[2], depth.dtype)
+    for given, computed in zip(cross_chart_depth_errors(depth, K, w2c, projection), cross_chart_depth_errors(depth, K, w2c), strict=True):
+        assert torch.equal(given, computed)

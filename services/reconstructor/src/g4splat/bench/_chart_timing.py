@@ -28,6 +28,7 @@ from g4splat.charts.losses import (
     curvature_structure_loss,
     initial_matches,
     normal_structure_loss,
+    pair_projection,
     sparse_fit_loss,
 )
 from g4splat.charts.model import ChartDeformation
@@ -82,6 +83,7 @@ def time_chart_parts(
     )
     initial_structure = chart_structure(initial, K)
     matches = initial_matches(initial, K, w2c, c.attraction_threshold * c.target_scale)
+    projection = pair_projection(K, w2c, initial.shape[1], initial.shape[2], initial.dtype)
     samples: dict[str, list[float]] = {name: [] for name in CHART_PARTS}
     for iteration in range(1, warmup + repeats + 1):
         t0 = time.perf_counter()
@@ -94,7 +96,7 @@ def time_chart_parts(
         normal = normal_structure_loss(structure, initial_structure)
         curvature = curvature_structure_loss(structure, initial_structure)
         t4 = time.perf_counter()
-        alignment = alignment_loss(state.depth, K, w2c, matches) if len(cameras) > 1 else state.depth.sum() * 0.0
+        alignment = alignment_loss(state.depth, K, w2c, matches, projection) if len(cameras) > 1 else state.depth.sum() * 0.0
         total = fit + c.normal_weight * normal + c.curvature_weight * curvature + c.alignment_weight * alignment
         t5 = time.perf_counter()
         optimizer.zero_grad(set_to_none=True)

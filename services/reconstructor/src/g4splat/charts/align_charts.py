@@ -29,6 +29,7 @@ from g4splat.charts.losses import (
     curvature_structure_loss,
     initial_matches,
     normal_structure_loss,
+    pair_projection,
     sparse_fit_loss,
 )
 from g4splat.charts.model import ChartDeformation
@@ -178,6 +179,7 @@ def align_charts(
     )
     initial_structure = chart_structure(initial, K)
     matches = initial_matches(initial, K, w2c, config.attraction_threshold * config.target_scale)
+    projection = pair_projection(K, w2c, h, w, initial.dtype)
 
     history = []
     for iteration in range(1, config.iterations + 1):
@@ -186,7 +188,7 @@ def align_charts(
         structure = chart_structure(state.depth, K)
         normal = normal_structure_loss(structure, initial_structure)
         curvature = curvature_structure_loss(structure, initial_structure)
-        alignment = alignment_loss(state.depth, K, w2c, matches) if n > 1 else state.depth.sum() * 0.0
+        alignment = alignment_loss(state.depth, K, w2c, matches, projection) if n > 1 else state.depth.sum() * 0.0
         total = (
             fit
             + config.normal_weight * normal

@@ -101,22 +101,22 @@ def curvature_structure_loss(current: ChartStructure, initial: ChartStructure) -
     return torch.where(ok, diff, torch.zeros_like(diff)).sum() / ok.sum().clamp(min=1)
 
 
-def cross_chart_depth_errors(depth: Tensor, K: Tensor, world_to_camera: Tensor) -> tuple[Tensor, Tensor]:
-    """Disagreement between every pair of charts.
+@dataclass(frozen=True)
+class PairProjection:
+    """Where chart i's pixels land in camera j, as a function of their depth d: the point is
+    d A[j, i, p] + c[j, i] with rows K_j's first two rows times the camera point, then its z.
 
-    For chart i's pixel p lifted to X_ip and every chart j: e[j, i, p] = |z_j(X_ip) - D_j(pi_j(X_ip))|,
-    the gap along j's ray between the point and chart j's surface there (bilinear sample).
-
-    Args:
-        depth: [N, H, W]; K: [N, 3, 3]; world_to_camera: [N, 4, 4].
-    Returns:
-        errors [N (target j), N (source i), H, W] (0 where not seen) and seen [N, N, H, W] bool:
-        X_ip in front of j and inside its image.
+    A and c do not depend on the depths: an alignment computes them once (`pair_projection`),
+    and each iteration's projection of all pairs is then one multiply-add.
     """
-    n, h, w = depth.shape
-    # Chart i's pixel at depth d lands in camera j at d A[j, i, p] + c[j, i] (rows: K_j's first
-    # two rows times the camera point, then its z): A and c do not depend on the depths, so each
-    # call is one multiply-add over all pairs instead of a lift to the world and N projections.
+
+    A: Tensor  # [N (target), N (source), H, W, 3]
+    c: Tensor  # [N (target), N (source), 1, 1, 3]
+
+
+def pair_projection(K: Tensor, world_to_camera: Tensor, height: int, width: int, dtype: torch.dtype) -> PairProjection:
+    """`PairProjection` of charts [height, width] with K [N, 3, 3] and world_to_camera [N, 4, 4],
+    composed in float64 and stored in `dtype`."""
     K64, w2c = K.double(), world_to_camera.double()
     R, t = w2c[:, :3, :3], w2c[:, :3, 3]
     relative = R[:, None] @ R.transpose(-1, -2)[None]  # [j, i, 3, 3]: camera i to camera j
@@ -124,10 +124,32 @@ def cross_chart_depth_errors(depth: Tensor, K: Tensor, world_to_camera: Tensor) 
     rows[:, 2] = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64, device=K.device)
     M = rows[:, None] @ relative
     c = (rows[:, None] @ (t[:, None, :, None] - relative @ t[None, :, :, None]))[..., 0]  # [j, i, 3]
-    uv1 = torch.cat([pixel_grid(h, w, torch.float64), torch.ones(h, w, 1, dtype=torch.float64)], dim=-1)
-    rays = torch.einsum("iab,hwb->ihwa", torch.linalg.inv(K64), uv1.to(K64.device))
-    A = torch.einsum("jiab,ihwb->jihwa", M, rays).to(depth)
-    p = depth[None, ..., None] * A + c[:, :, None, None, :].to(depth)  # [N (target), N (source), H, W, 3]
+    grid = pixel_grid(height, width, torch.float64, K.device)
+    uv1 = torch.cat([grid, torch.ones_like(grid[..., :1])], dim=-1)
+    rays = torch.einsum("iab,hwb->ihwa", torch.linalg.inv(K64), uv1)
+    A = torch.einsum("jiab,ihwb->jihwa", M, rays)
+    return PairProjection(A=A.to(dtype), c=c[:, :, None, None, :].to(dtype))
+
+
+def cross_chart_depth_errors(
+    depth: Tensor, K: Tensor, world_to_camera: Tensor, projection: PairProjection | None = None
+) -> tuple[Tensor, Tensor]:
+    """Disagreement between every pair of charts.
+
+    For chart i's pixel p lifted to X_ip and every chart j: e[j, i, p] = |z_j(X_ip) - D_j(pi_j(X_ip))|,
+    the gap along j's ray between the point and chart j's surface there (bilinear sample).
+
+    Args:
+        depth: [N, H, W]; K: [N, 3, 3]; world_to_camera: [N, 4, 4].
+        projection: `pair_projection` of these cameras, computed here when None.
+    Returns:
+        errors [N (target j), N (source i), H, W] (0 where not seen) and seen [N, N, H, W] bool:
+        X_ip in front of j and inside its image.
+    """
+    n, h, w = depth.shape
+    if projection is None:
+        projection = pair_projection(K, world_to_camera, h, w, depth.dtype)
+    p = depth[None, ..., None] * projection.A + projection.c  # [N (target), N (source), H, W, 3]
     z = p[..., 2]
     safe_z = torch.where(z.abs() > 1e-12, z, torch.full_like(z, 1e-12))
     uv = p[..., :2] / safe_z[..., None]
@@ -149,7 +171,9 @@ def initial_matches(depth: Tensor, K: Tensor, world_to_camera: Tensor, threshold
         return seen & (errors < threshold)
 
 
-def alignment_loss(depth: Tensor, K: Tensor, world_to_camera: Tensor, matches: Tensor) -> Tensor:
+def alignment_loss(
+    depth: Tensor, K: Tensor, world_to_camera: Tensor, matches: Tensor, projection: PairProjection | None = None
+) -> Tensor:
     """Mutual alignment of overlapping charts: the depth gaps of the matched pixels.
 
     As in MAtCha's code the mean runs over all N x N x H x W entries (unmatched ones count as
@@ -158,9 +182,10 @@ def alignment_loss(depth: Tensor, K: Tensor, world_to_camera: Tensor, matches: T
     Args:
         depth: [N, H, W]; K: [N, 3, 3]; world_to_camera: [N, 4, 4].
         matches: [N, N, H, W] bool from `initial_matches`.
+        projection: `pair_projection` of these cameras (constant over an alignment), or None.
     Returns:
         scalar.
     """
-    errors, seen = cross_chart_depth_errors(depth, K, world_to_camera)
+    errors, seen = cross_chart_depth_errors(depth, K, world_to_camera, projection)
     keep = matches & seen
     return torch.where(keep, errors, torch.zeros_like(errors)).mean()
