@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from g4splat.charts.structure import batched_curvature, batched_normals, chart_rays
+from g4splat.geometry.depth import mean_curvature, normals_from_depth, unproject_depth
 from g4splat.geometry.projection import inside_image, pixel_grid, sample_map, to_grid
 
 
@@ -75,10 +75,9 @@ def chart_structure(depth: Tensor, K: Tensor) -> ChartStructure:
         depth: [N, H, W] > 0; K: [N, 3, 3].
     """
     valid = torch.isfinite(depth) & (depth > 0)
-    rays = chart_rays(depth.shape[1], depth.shape[2], K).to(depth)
-    points = rays * torch.where(valid, depth, torch.ones_like(depth))[..., None]
-    normals, normals_ok = batched_normals(points, rays, valid)
-    curvature, curvature_ok = batched_curvature(normals, points, normals_ok)
+    points = unproject_depth(torch.where(valid, depth, torch.ones_like(depth)), K)
+    normals, normals_ok = normals_from_depth(depth, K, valid)
+    curvature, curvature_ok = mean_curvature(normals, points, normals_ok)
     focal = torch.sqrt(K[:, 0, 0] * K[:, 1, 1]).to(depth)[:, None, None]
     return ChartStructure(normals, normals_ok, curvature * depth / focal, curvature_ok)
 
