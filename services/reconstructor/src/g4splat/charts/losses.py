@@ -10,10 +10,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor
 
 from g4splat.geometry.depth import mean_curvature, normals_from_depth, unproject_depth
-from g4splat.geometry.projection import backproject, inside_image, project, sample_map
+from g4splat.geometry.projection import inside_image, pixel_grid, sample_map, to_grid
 
 
 @dataclass(frozen=True)
@@ -73,20 +74,12 @@ def chart_structure(depth: Tensor, K: Tensor) -> ChartStructure:
     Args:
         depth: [N, H, W] > 0; K: [N, 3, 3].
     """
-    normals, normals_ok, curvature, curvature_ok = [], [], [], []
-    for i in range(depth.shape[0]):
-        valid = torch.isfinite(depth[i]) & (depth[i] > 0)
-        n, n_ok = normals_from_depth(depth[i], K[i], valid)
-        points = unproject_depth(torch.where(valid, depth[i], torch.ones_like(depth[i])), K[i])
-        k, k_ok = mean_curvature(n, points, n_ok)
-        focal = torch.sqrt(K[i, 0, 0] * K[i, 1, 1]).to(depth)
-        normals.append(n)
-        normals_ok.append(n_ok)
-        curvature.append(k * depth[i] / focal)
-        curvature_ok.append(k_ok)
-    return ChartStructure(
-        torch.stack(normals), torch.stack(normals_ok), torch.stack(curvature), torch.stack(curvature_ok)
-    )
+    valid = torch.isfinite(depth) & (depth > 0)
+    points = unproject_depth(torch.where(valid, depth, torch.ones_like(depth)), K)
+    normals, normals_ok = normals_from_depth(depth, K, valid)
+    curvature, curvature_ok = mean_curvature(normals, points, normals_ok)
+    focal = torch.sqrt(K[:, 0, 0] * K[:, 1, 1]).to(depth)[:, None, None]
+    return ChartStructure(normals, normals_ok, curvature * depth / focal, curvature_ok)
 
 
 def normal_structure_loss(current: ChartStructure, initial: ChartStructure) -> Tensor:
@@ -107,7 +100,39 @@ def curvature_structure_loss(current: ChartStructure, initial: ChartStructure) -
     return torch.where(ok, diff, torch.zeros_like(diff)).sum() / ok.sum().clamp(min=1)
 
 
-def cross_chart_depth_errors(depth: Tensor, K: Tensor, world_to_camera: Tensor) -> tuple[Tensor, Tensor]:
+@dataclass(frozen=True)
+class PairProjection:
+    """Where chart i's pixels land in camera j, as a function of their depth d: the point is
+    d A[j, i, p] + c[j, i] with rows K_j's first two rows times the camera point, then its z.
+
+    A and c do not depend on the depths: an alignment computes them once (`pair_projection`),
+    and each iteration's projection of all pairs is then one multiply-add.
+    """
+
+    A: Tensor  # [N (target), N (source), H, W, 3]
+    c: Tensor  # [N (target), N (source), 1, 1, 3]
+
+
+def pair_projection(K: Tensor, world_to_camera: Tensor, height: int, width: int, dtype: torch.dtype) -> PairProjection:
+    """`PairProjection` of charts [height, width] with K [N, 3, 3] and world_to_camera [N, 4, 4],
+    composed in float64 and stored in `dtype`."""
+    K64, w2c = K.double(), world_to_camera.double()
+    R, t = w2c[:, :3, :3], w2c[:, :3, 3]
+    relative = R[:, None] @ R.transpose(-1, -2)[None]  # [j, i, 3, 3]: camera i to camera j
+    rows = K64.clone()
+    rows[:, 2] = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64, device=K.device)
+    M = rows[:, None] @ relative
+    c = (rows[:, None] @ (t[:, None, :, None] - relative @ t[None, :, :, None]))[..., 0]  # [j, i, 3]
+    grid = pixel_grid(height, width, torch.float64, K.device)
+    uv1 = torch.cat([grid, torch.ones_like(grid[..., :1])], dim=-1)
+    rays = torch.einsum("iab,hwb->ihwa", torch.linalg.inv(K64), uv1)
+    A = torch.einsum("jiab,ihwb->jihwa", M, rays)
+    return PairProjection(A=A.to(dtype), c=c[:, :, None, None, :].to(dtype))
+
+
+def cross_chart_depth_errors(
+    depth: Tensor, K: Tensor, world_to_camera: Tensor, projection: PairProjection | None = None
+) -> tuple[Tensor, Tensor]:
     """Disagreement between every pair of charts.
 
     For chart i's pixel p lifted to X_ip and every chart j: e[j, i, p] = |z_j(X_ip) - D_j(pi_j(X_ip))|,
@@ -115,21 +140,23 @@ def cross_chart_depth_errors(depth: Tensor, K: Tensor, world_to_camera: Tensor) 
 
     Args:
         depth: [N, H, W]; K: [N, 3, 3]; world_to_camera: [N, 4, 4].
+        projection: `pair_projection` of these cameras, computed here when None.
     Returns:
         errors [N (target j), N (source i), H, W] (0 where not seen) and seen [N, N, H, W] bool:
         X_ip in front of j and inside its image.
     """
     n, h, w = depth.shape
-    points = backproject(depth, K, world_to_camera)  # [N, H, W, 3]
-    errors, seen = [], []
-    for j in range(n):
-        uv, z = project(points, K[j], world_to_camera[j])
-        inside = (z > 1e-6) & inside_image(uv, h, w)
-        sampled = sample_map(depth[j], uv)
-        error = (z - sampled).abs()
-        errors.append(torch.where(inside, error, torch.zeros_like(error)))
-        seen.append(inside)
-    return torch.stack(errors), torch.stack(seen)
+    if projection is None:
+        projection = pair_projection(K, world_to_camera, h, w, depth.dtype)
+    p = depth[None, ..., None] * projection.A + projection.c  # [N (target), N (source), H, W, 3]
+    z = p[..., 2]
+    safe_z = torch.where(z.abs() > 1e-12, z, torch.full_like(z, 1e-12))
+    uv = p[..., :2] / safe_z[..., None]
+    inside = (z > 1e-6) & inside_image(uv, h, w)
+    grid = to_grid(uv.reshape(n, n * h, w, 2), h, w)
+    sampled = F.grid_sample(depth[:, None], grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    error = (z - sampled.reshape(n, n, h, w)).abs()
+    return torch.where(inside, error, torch.zeros_like(error)), inside
 
 
 def initial_matches(depth: Tensor, K: Tensor, world_to_camera: Tensor, threshold: float) -> Tensor:
@@ -143,7 +170,9 @@ def initial_matches(depth: Tensor, K: Tensor, world_to_camera: Tensor, threshold
         return seen & (errors < threshold)
 
 
-def alignment_loss(depth: Tensor, K: Tensor, world_to_camera: Tensor, matches: Tensor) -> Tensor:
+def alignment_loss(
+    depth: Tensor, K: Tensor, world_to_camera: Tensor, matches: Tensor, projection: PairProjection | None = None
+) -> Tensor:
     """Mutual alignment of overlapping charts: the depth gaps of the matched pixels.
 
     As in MAtCha's code the mean runs over all N x N x H x W entries (unmatched ones count as
@@ -152,9 +181,10 @@ def alignment_loss(depth: Tensor, K: Tensor, world_to_camera: Tensor, matches: T
     Args:
         depth: [N, H, W]; K: [N, 3, 3]; world_to_camera: [N, 4, 4].
         matches: [N, N, H, W] bool from `initial_matches`.
+        projection: `pair_projection` of these cameras (constant over an alignment), or None.
     Returns:
         scalar.
     """
-    errors, seen = cross_chart_depth_errors(depth, K, world_to_camera)
+    errors, seen = cross_chart_depth_errors(depth, K, world_to_camera, projection)
     keep = matches & seen
     return torch.where(keep, errors, torch.zeros_like(errors)).mean()
