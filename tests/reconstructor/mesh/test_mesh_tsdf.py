@@ -143,9 +143,13 @@ def test_depth_view_selects_depth_masks_low_alpha_and_unmixes_background():
         alpha=alpha,
         depth_median=np.full((2, 4), 2.0, np.float32),
         depth_expected=np.full((2, 4), 3.0, np.float32),
+        normals_world=np.tile(np.array([0.0, 0.0, -0.5], np.float32), (2, 4, 1)),
     )
     median = depth_view(render, cam, MeshConfig(min_alpha=0.4), background)
     np.testing.assert_array_equal(median.depth[0], [2.0, 2.0, 0.0, 0.0])
     np.testing.assert_allclose(median.rgb[0, :3], np.tile(surface, (3, 1)), atol=1e-5)
     expected = depth_view(render, cam, MeshConfig(min_alpha=0.0, depth=FusedDepth.EXPECTED), background)
     np.testing.assert_array_equal(expected.depth[1], 3.0)
+    # Normals are normalised where depth is kept and zero where it is blanked.
+    np.testing.assert_allclose(median.normals[0, :2], [[0.0, 0.0, -1.0]] * 2)
+    np.testing.assert_array_equal(median.normals[0, 2:], 0.0)

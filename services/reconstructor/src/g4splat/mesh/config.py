@@ -1,4 +1,4 @@
-"""`config.mesh`: TSDF fusion of rendered depth and the cleaning of the fused surface."""
+"""`config.mesh`: surface extraction from rendered depth (and normals) and its cleaning."""
 
 from __future__ import annotations
 
@@ -19,11 +19,29 @@ class FusedDepth(str, Enum):
     EXPECTED = "expected"
 
 
+class SurfaceMethod(str, Enum):
+    """How the surface is extracted from the rendered training views.
+
+    TSDF: TSDF fusion of the rendered depth, every pixel with the same weight (2DGS).
+    TSDF_NORMAL: the same fusion with each pixel weighted by |n . ray| of its rendered normal, so
+        that grazing samples (the noisiest in depth) count less; pixels below `min_ray_cosine` are
+        not fused.
+    POISSON: Open3D's screened Poisson reconstruction of the oriented points the rendered depth and
+        normals back-project to, with low-density vertices trimmed and the result cropped to the
+        points' bounding box.
+    """
+
+    TSDF = "tsdf"
+    TSDF_NORMAL = "tsdf_normal"
+    POISSON = "poisson"
+
+
 class MeshConfig(BaseModel):
     """Mesh extraction settings (2DGS `mesh_utils.GaussianExtractor` defaults unless noted)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+    surface: SurfaceMethod = Field(SurfaceMethod.TSDF, description="Surface extraction method.")
     depth: FusedDepth = Field(FusedDepth.MEDIAN, description="Rendered depth that is fused.")
     voxel_size: float | None = Field(
         None,
@@ -57,6 +75,35 @@ class MeshConfig(BaseModel):
         ge=0,
         le=1,
         description="Pixels whose accumulated opacity is below this are not fused (empty space).",
+    )
+    weight_levels: int = Field(
+        4,
+        ge=1,
+        description=(
+            "TSDF_NORMAL: |n . ray| is quantised to this many levels; a view is integrated once per "
+            "level, each pass with the pixels at or above it (ScalableTSDFVolume takes no per-pixel "
+            "weight, but each integration adds weight 1 where the pixel is valid)."
+        ),
+    )
+    min_ray_cosine: float = Field(
+        0.1, ge=0, lt=1, description="TSDF_NORMAL: pixels with |n . ray| below this are not fused."
+    )
+    poisson_depth: int = Field(
+        10, ge=4, le=14, description="POISSON: octree depth (cells across the points' extent: 2^depth)."
+    )
+    poisson_density_quantile: float = Field(
+        0.05,
+        ge=0,
+        lt=1,
+        description="POISSON: vertices whose sample density is below this quantile are dropped.",
+    )
+    poisson_point_voxels: float = Field(
+        1.0,
+        ge=0,
+        description=(
+            "POISSON: back-projected points are averaged on a grid of this many TSDF voxels "
+            "(voxel_size as derived above; 0 keeps every pixel)."
+        ),
     )
     max_clusters: int = Field(
         50, ge=1, description="Keep at most this many connected components (2DGS post_process_mesh: 50)."

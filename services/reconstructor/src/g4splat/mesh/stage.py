@@ -47,13 +47,13 @@ class MeshStage:
                 device=ctx.config.device,
             )
             depth_views.append(depth_view(render, camera, config, train.background))
-        ctx.report(0.6, "TSDF fusion")
+        ctx.report(0.6, f"surface extraction ({config.surface.value})")
         try:
             result = extract_mesh(depth_views, config)
         except ValueError as exc:
             raise RuntimeError(f"mesh extraction failed: {exc} (no surfel renders opaque)") from exc
         if result.mesh.is_empty():
-            raise RuntimeError("TSDF fusion produced an empty mesh")
+            raise RuntimeError(f"surface extraction ({config.surface.value}) produced an empty mesh")
         ctx.report(0.8, "writing mesh.ply, mesh.glb, mesh.obj")
         write_mesh_files(ctx.out_dir, result.mesh)
         ctx.report(0.9, "preview")

@@ -24,11 +24,14 @@ class DepthView:
         camera: the view (OpenCV axes, world-to-camera), sized like `depth`.
         depth: [H, W] float z-depth (not ray length); 0 or non-finite = not fused.
         rgb: [H, W, 3] float colours in [0, 1].
+        normals: [H, W, 3] unit world normals facing the camera, 0 where unknown; None when the
+            view has none (then only `SurfaceMethod.TSDF` can use it).
     """
 
     camera: Camera
     depth: np.ndarray
     rgb: np.ndarray
+    normals: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         shape = (self.camera.height, self.camera.width)
@@ -36,6 +39,8 @@ class DepthView:
             raise ValueError(f"depth must be {list(shape)}, got {list(self.depth.shape)}")
         if self.rgb.shape != (*shape, 3):
             raise ValueError(f"rgb must be {[*shape, 3]}, got {list(self.rgb.shape)}")
+        if self.normals is not None and self.normals.shape != (*shape, 3):
+            raise ValueError(f"normals must be {[*shape, 3]}, got {list(self.normals.shape)}")
 
 
 @dataclass(frozen=True)

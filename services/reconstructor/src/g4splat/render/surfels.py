@@ -22,12 +22,15 @@ class SurfelRender:
         alpha: [H, W] float32 accumulated opacity.
         depth_median: [H, W] float32 camera z where transmittance first drops to 0.5, 0 elsewhere.
         depth_expected: [H, W] float32 alpha-weighted mean camera z (normalised by alpha).
+        normals_world: [H, W, 3] float32 alpha-weighted surfel normals in the world frame, facing
+            the camera, not normalised (0 where nothing renders).
     """
 
     rgb: np.ndarray
     alpha: np.ndarray
     depth_median: np.ndarray
     depth_expected: np.ndarray
+    normals_world: np.ndarray
 
 
 def torch_device(backend: str, device: str) -> str:
@@ -85,4 +88,5 @@ def render_surfels(
             alpha=array(out.alpha)[..., 0],
             depth_median=array(out.depth_median)[..., 0],
             depth_expected=array(out.depth_expected)[..., 0],
+            normals_world=array(out.normals_world),
         )
