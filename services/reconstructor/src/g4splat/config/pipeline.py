@@ -46,7 +46,7 @@ class PipelineConfig(BaseModel):
         default_factory=ChartsConfig, description="MAtCha chart alignment of the initial depths (charts stage)."
     )
     mesh: MeshConfig = Field(
-        default_factory=MeshConfig, description="TSDF fusion of rendered depth and mesh cleaning."
+        default_factory=MeshConfig, description="Surface extraction from rendered depth and mesh cleaning."
     )
     raster: RasterConfig = Field(
         default_factory=RasterConfig, description="2DGS rasterizer backend and thresholds (every stage that renders)."

@@ -1,1 +1,1 @@
-"""Surface extraction: TSDF fusion of rendered depth, component cleaning, a shaded preview."""
+"""Surface extraction: TSDF fusion or screened Poisson of rendered depth, component cleaning, a shaded preview."""
