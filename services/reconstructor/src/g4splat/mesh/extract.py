@@ -64,15 +64,17 @@ def depth_view(
     return DepthView(camera=camera, depth=depth, rgb=np.clip(surface, 0.0, 1.0), normals=normals)
 
 
-def extract_mesh(views: Sequence[DepthView], config: MeshConfig) -> ExtractedMesh:
+def extract_mesh(views: Sequence[DepthView], config: MeshConfig, threads: int = 1) -> ExtractedMesh:
     """Extract the surface of `views` with `config.surface` and keep the large components.
+
+    `threads` bounds the Poisson solver's threads (TSDF integration is Open3D's own).
 
     Raises:
         ValueError: no view has valid depth (and `config.depth_max` is unset), or the method
             needs normals and a view has none.
     """
     params = derive_tsdf_params([v.depth for v in views], config)
-    fused = _surface(views, params, config)
+    fused = _surface(views, params, config, threads)
     mesh = keep_large_components(
         fused,
         max_clusters=config.max_clusters,
@@ -82,7 +84,7 @@ def extract_mesh(views: Sequence[DepthView], config: MeshConfig) -> ExtractedMes
     return ExtractedMesh(mesh=mesh, params=params, fused_triangles=fused.num_triangles, surface=config.surface)
 
 
-def _surface(views: Sequence[DepthView], params: TsdfParams, config: MeshConfig) -> TriangleMesh:
+def _surface(views: Sequence[DepthView], params: TsdfParams, config: MeshConfig, threads: int) -> TriangleMesh:
     if config.surface is SurfaceMethod.TSDF:
         return fuse_tsdf(views, params)
     if config.surface is SurfaceMethod.TSDF_NORMAL:
@@ -93,4 +95,5 @@ def _surface(views: Sequence[DepthView], params: TsdfParams, config: MeshConfig)
         density_quantile=config.poisson_density_quantile,
         point_voxel=config.poisson_point_voxels * params.voxel_size,
         crop_margin=params.sdf_trunc,
+        threads=threads,
     )

@@ -57,6 +57,7 @@ def poisson_surface(
     density_quantile: float,
     point_voxel: float,
     crop_margin: float,
+    threads: int = 1,
 ) -> TriangleMesh:
     """Screened Poisson surface of `samples`, trimmed by density and cropped to their extent.
 
@@ -66,6 +67,8 @@ def poisson_surface(
         density_quantile: vertices below this quantile of the per-vertex sample density go.
         point_voxel: samples are averaged on a grid this fine first (0: not).
         crop_margin: the crop box is the samples' bounding box grown by this on every side.
+        threads: PoissonRecon's threads; Open3D's default (all cores) ran 3-5x slower than one
+            thread on two cores shared with other jobs.
     Returns:
         The mesh with colours interpolated from the samples (possibly empty).
     """
@@ -78,7 +81,9 @@ def poisson_surface(
         cloud = cloud.voxel_down_sample(point_voxel)
         cloud.normalize_normals()
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        mesh, densities = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(cloud, depth=depth)
+        mesh, densities = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(
+            cloud, depth=depth, n_threads=max(1, threads)
+        )
     densities = np.asarray(densities)
     if len(densities) and density_quantile > 0:
         mesh.remove_vertices_by_mask(densities < np.quantile(densities, density_quantile))

@@ -23,6 +23,8 @@ class MeshStage:
     name = "mesh"
 
     def run(self, ctx: JobContext) -> dict[str, Any]:
+        import torch
+
         from g4splat.render.backend_choice import resolve_raster
         from g4splat.render.checkpoint import load_checkpoint
 
@@ -49,7 +51,7 @@ class MeshStage:
             depth_views.append(depth_view(render, camera, config, train.background))
         ctx.report(0.6, f"surface extraction ({config.surface.value})")
         try:
-            result = extract_mesh(depth_views, config)
+            result = extract_mesh(depth_views, config, threads=torch.get_num_threads())
         except ValueError as exc:
             raise RuntimeError(f"mesh extraction failed: {exc} (no surfel renders opaque)") from exc
         if result.mesh.is_empty():
