@@ -88,17 +88,20 @@ class MeshConfig(BaseModel):
     min_ray_cosine: float = Field(
         0.1, ge=0, lt=1, description="TSDF_NORMAL: pixels with |n . ray| below this are not fused."
     )
+    # Measured on the living and office rooms (cpu preset): depth 9 on points averaged over
+    # 2 voxels matched depth 10 on 1-voxel points in Chamfer, F-score and normals, at half the
+    # triangles and time; trimming at 0.01 rather than 0.05 lowered Chamfer on both.
     poisson_depth: int = Field(
-        10, ge=4, le=14, description="POISSON: octree depth (cells across the points' extent: 2^depth)."
+        9, ge=4, le=14, description="POISSON: octree depth (cells across the points' extent: 2^depth)."
     )
     poisson_density_quantile: float = Field(
-        0.05,
+        0.01,
         ge=0,
         lt=1,
         description="POISSON: vertices whose sample density is below this quantile are dropped.",
     )
     poisson_point_voxels: float = Field(
-        1.0,
+        2.0,
         ge=0,
         description=(
             "POISSON: back-projected points are averaged on a grid of this many TSDF voxels "
