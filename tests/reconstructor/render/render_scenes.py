@@ -144,19 +144,27 @@ def threshold_margins(scene: Scene, config: RasterConfig, near: float = 0.01) ->
     }
 
 
+ALPHA_MIN_MARGIN = 1e-4
+"""The cut at alpha_min needs a wider margin than the others: a grazing surfel's u, v come from
+cross products of nearly parallel rows, so float32 raw alpha near 1/255 can be off by about 1e-4
+relative (seen: 8.5e-5, seed 896976342, where one backend kept a pair the other cut)."""
+
+
 def clear_scene(make: Callable[[int], Scene], seed: int, margin: float = 2e-5, config: RasterConfig | None = None) -> Scene:
-    """`make(seed')` for derived seeds until every threshold margin exceeds `margin`.
+    """`make(seed')` for derived seeds until every threshold margin exceeds `margin` (the
+    alpha_min cut: `ALPHA_MIN_MARGIN`).
 
     2e-5 is well above the float32 differences between the backends (exp rounding, products
     against sums of logs: about 1e-6 relative) and far below any scale of the scene.
     """
     config = config or RasterConfig()
-    for attempt in range(50):
+    for attempt in range(200):
         scene = make(seed + 7919 * attempt)
         margins = threshold_margins(scene, config)
-        if margins and min(margins.values()) > margin:
+        needed = {name: max(margin, ALPHA_MIN_MARGIN) if name == "alpha_min" else margin for name in margins}
+        if margins and all(value > needed[name] for name, value in margins.items()):
             return scene
-    raise AssertionError(f"no scene clear of the thresholds after 50 draws from seed {seed}")
+    raise AssertionError(f"no scene clear of the thresholds after 200 draws from seed {seed}")
 
 
 def clear_random_scene(seed: int, *args, margin: float = 2e-5, **kwargs) -> Scene:
