@@ -11,9 +11,9 @@ import json
 
 import pytest
 
-from g4splat.bench._chart_timing import CHART_PARTS
 from g4splat.bench._train_timing import PARTS
 from g4splat.bench.train import CONFIGURATIONS
+from g4splat.charts.align_charts import CHART_PARTS
 from g4splat.cli import main
 
 # Parts and whole are timed in separate runs of a few ms each on a shared machine: at full size

@@ -20,10 +20,13 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from g4splat_shared.camera import Camera
+from torch import Tensor
 
 from g4splat.charts.config import ChartsConfig
 from g4splat.charts.losses import (
     ChartPoints,
+    ChartStructure,
+    PairProjection,
     alignment_loss,
     chart_structure,
     curvature_structure_loss,
@@ -110,7 +113,48 @@ def camera_extent(cameras: Sequence[Camera], margin: float) -> float:
     return float(margin * np.linalg.norm(centers - centers.mean(axis=0), axis=1).max())
 
 
-def align_charts(
+CHART_PARTS = ("model", "fit", "structure", "structure_losses", "alignment", "backward", "optimizer")
+"""The parts of one `chart_step`, in order; `chart_step` marks the end of each."""
+
+
+@dataclass
+class ChartProblem:
+    """One alignment, set up by `prepare_charts`: charts in the frame where the cameras' extent
+    is `target_scale`, the model and its optimiser, and what every iteration compares against.
+
+    Attributes:
+        start: [N, H, W] initial depths with holes filled (camera units).
+        measured: [N, H, W] bool, where the input depth was known.
+        scale: scene units -> alignment frame.
+        K: [N, 3, 3]; w2c: [N, 4, 4] with translations scaled.
+    """
+
+    config: ChartsConfig
+    start: np.ndarray
+    measured: np.ndarray
+    scale: float
+    K: Tensor
+    w2c: Tensor
+    chart_points: list[ChartPoints]
+    model: ChartDeformation
+    optimizer: torch.optim.Optimizer
+    initial_structure: ChartStructure
+    matches: Tensor
+    projection: PairProjection
+
+
+@dataclass(frozen=True)
+class StepTerms:
+    """The loss terms of one `chart_step` (tensors of the graph it just stepped)."""
+
+    fit: Tensor
+    normal: Tensor
+    curvature: Tensor
+    alignment: Tensor
+    total: Tensor
+
+
+def prepare_charts(
     depth: np.ndarray,
     cameras: Sequence[Camera],
     points: Sequence[tuple[np.ndarray, np.ndarray]],
@@ -118,22 +162,8 @@ def align_charts(
     *,
     seed: int = 0,
     device: str = "cpu",
-    progress: Callable[[float, str], None] | None = None,
-) -> AlignedCharts:
-    """Align the charts of N views.
-
-    Args:
-        depth: [N, H, W] initial z-depths in scene units, NaN where unknown (each view needs
-            at least one valid pixel).
-        cameras: N pinhole cameras at [H, W].
-        points: per view (uv [M, 2], depth [M]) of the sparse points it sees (M may be 0).
-        config: the charts section.
-        seed: seeds the initial features and MLP weights.
-        device: torch device.
-        progress: called with (fraction, message); may raise to stop.
-    Returns:
-        `AlignedCharts`.
-    """
+) -> ChartProblem:
+    """The set-up of `align_charts` (same arguments), before its first iteration."""
     n, h, w = depth.shape
     if len(cameras) != n or len(points) != n:
         raise ValueError(f"{n} depth maps need {n} cameras and point sets, got {len(cameras)} and {len(points)}")
@@ -177,36 +207,93 @@ def align_charts(
         ],
         eps=1e-15,
     )
-    initial_structure = chart_structure(initial, K)
-    matches = initial_matches(initial, K, w2c, config.attraction_threshold * config.target_scale)
-    projection = pair_projection(K, w2c, h, w, initial.dtype)
+    return ChartProblem(
+        config=config,
+        start=start,
+        measured=measured,
+        scale=scale,
+        K=K,
+        w2c=w2c,
+        chart_points=chart_points,
+        model=model,
+        optimizer=optimizer,
+        initial_structure=chart_structure(initial, K),
+        matches=initial_matches(initial, K, w2c, config.attraction_threshold * config.target_scale),
+        projection=pair_projection(K, w2c, h, w, initial.dtype),
+    )
 
+
+def chart_step(problem: ChartProblem, mark: Callable[[str], None] | None = None) -> StepTerms:
+    """One Adam iteration of the alignment; `mark(part)` after each of `CHART_PARTS` (the
+    benchmark times them)."""
+    p, config = problem, problem.config
+    done = mark or (lambda part: None)
+    state = p.model()
+    done("model")
+    fit = sparse_fit_loss(state.depth, state.confidence, p.chart_points, config.confidence_weighting)
+    done("fit")
+    structure = chart_structure(state.depth, p.K)
+    done("structure")
+    normal = normal_structure_loss(structure, p.initial_structure)
+    curvature = curvature_structure_loss(structure, p.initial_structure)
+    done("structure_losses")
+    if len(p.chart_points) > 1:
+        alignment = alignment_loss(state.depth, p.K, p.w2c, p.matches, p.projection)
+    else:
+        alignment = state.depth.sum() * 0.0
+    total = (
+        fit
+        + config.normal_weight * normal
+        + config.curvature_weight * curvature
+        + config.alignment_weight * alignment
+    )
+    done("alignment")
+    p.optimizer.zero_grad(set_to_none=True)
+    total.backward()
+    done("backward")
+    p.optimizer.step()
+    done("optimizer")
+    return StepTerms(fit=fit, normal=normal, curvature=curvature, alignment=alignment, total=total)
+
+
+def align_charts(
+    depth: np.ndarray,
+    cameras: Sequence[Camera],
+    points: Sequence[tuple[np.ndarray, np.ndarray]],
+    config: ChartsConfig,
+    *,
+    seed: int = 0,
+    device: str = "cpu",
+    progress: Callable[[float, str], None] | None = None,
+) -> AlignedCharts:
+    """Align the charts of N views.
+
+    Args:
+        depth: [N, H, W] initial z-depths in scene units, NaN where unknown (each view needs
+            at least one valid pixel).
+        cameras: N pinhole cameras at [H, W].
+        points: per view (uv [M, 2], depth [M]) of the sparse points it sees (M may be 0).
+        config: the charts section.
+        seed: seeds the initial features and MLP weights.
+        device: torch device.
+        progress: called with (fraction, message); may raise to stop.
+    Returns:
+        `AlignedCharts`.
+    """
+    problem = prepare_charts(depth, cameras, points, config, seed=seed, device=device)
+    model, K, scale, n = problem.model, problem.K, problem.scale, depth.shape[0]
     history = []
     for iteration in range(1, config.iterations + 1):
-        state = model()
-        fit = sparse_fit_loss(state.depth, state.confidence, chart_points, config.confidence_weighting)
-        structure = chart_structure(state.depth, K)
-        normal = normal_structure_loss(structure, initial_structure)
-        curvature = curvature_structure_loss(structure, initial_structure)
-        alignment = alignment_loss(state.depth, K, w2c, matches, projection) if n > 1 else state.depth.sum() * 0.0
-        total = (
-            fit
-            + config.normal_weight * normal
-            + config.curvature_weight * curvature
-            + config.alignment_weight * alignment
-        )
-        optimizer.zero_grad(set_to_none=True)
-        total.backward()
-        optimizer.step()
+        terms = chart_step(problem)
         if iteration % config.history_interval == 0 or iteration == config.iterations:
             history.append(
                 ChartLosses(
                     iteration=iteration,
-                    fit=float(fit.detach()),
-                    normal=float(normal.detach()),
-                    curvature=float(curvature.detach()),
-                    alignment=float(alignment.detach()),
-                    total=float(total.detach()),
+                    fit=float(terms.fit.detach()),
+                    normal=float(terms.normal.detach()),
+                    curvature=float(terms.curvature.detach()),
+                    alignment=float(terms.alignment.detach()),
+                    total=float(terms.total.detach()),
                 )
             )
             if progress is not None:
@@ -228,8 +315,8 @@ def align_charts(
         confidence=final.confidence.float().cpu().numpy(),
         normals=torch.stack(normals).float().cpu().numpy(),
         mean_curvature=torch.stack(curvatures).float().cpu().numpy(),
-        initial_depth=start,
-        measured=measured,
+        initial_depth=problem.start,
+        measured=problem.measured,
         scale=scale,
         history=tuple(history),
     )
