@@ -20,9 +20,10 @@ demo: setup
 test: setup
 	$(PY) -m pytest tests
 
-# docker-compose.yml on a real Docker engine (installed and started when missing; see README).
+# The compose tests alone (make test runs them too): docker-compose.yml on a real Docker engine,
+# installed and started when missing (README, "Running the service").
 test-compose: setup
-	G4SPLAT_COMPOSE_TESTS=1 $(PY) -m pytest tests/compose
+	$(PY) -m pytest tests/compose
 
 # The full soak under faults; its JSON report goes to out/soak.json.
 soak: setup

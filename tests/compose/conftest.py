@@ -8,54 +8,76 @@ engine (not root, no apt, dockerd refusing to start) every compose test skips wi
 from __future__ import annotations
 
 import os
+import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from harness import TEST_KEYS, ComposeProject, Engine, EngineUnavailable
+from harness import TEST_KEYS, ComposeProject
+from preparation import EngineUnavailable, Preparation, Prepared
 from uploads import Uploads, make_uploads
 
 HERE = Path(__file__).parent
 
 
+# `G4SPLAT_COMPOSE_TESTS=0` leaves them out (a machine where Docker must not be touched).
+OPT_OUT = os.environ.get("G4SPLAT_COMPOSE_TESTS") == "0"
+_preparation: Preparation | None = None
+
+
+def _is_compose(item: pytest.Item) -> bool:
+    return HERE in Path(str(item.fspath)).parents
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    # The compose tests build images for 10-30 minutes and two of them have not yet passed in
-    # their final form, so `make test` runs them only when asked (`make test-compose` asks).
-    if os.environ.get("G4SPLAT_COMPOSE_TESTS") == "1":
+    if OPT_OUT:
+        skip = pytest.mark.skip(reason="compose tests left out: G4SPLAT_COMPOSE_TESTS=0")
+        for item in items:
+            if _is_compose(item):
+                item.add_marker(skip)
         return
-    skip = pytest.mark.skip(reason="compose tests run with G4SPLAT_COMPOSE_TESTS=1 (make test-compose)")
-    for item in items:
-        if HERE in Path(str(item.fspath)).parents:
-            item.add_marker(skip)
+    # Last, so that the background set-up (pytest_collection_finish) overlaps everything else.
+    items.sort(key=_is_compose)
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    global _preparation
+    if OPT_OUT or _preparation is not None or not any(_is_compose(item) for item in session.items):
+        return
+    _preparation = Preparation(Path(tempfile.mkdtemp(prefix="g4-compose-engine-"))).start()
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    if _preparation is not None:
+        _preparation.close()
 
 
 @pytest.fixture(scope="session")
-def engine(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Engine]:
+def prepared() -> Prepared:
+    """The engine, base image and images, made in the background since collection ended."""
+    assert _preparation is not None, "compose tests were collected, so the set-up started"
+    start = time.monotonic()
     try:
-        engine = Engine.ensure(tmp_path_factory.mktemp("engine"))
+        prepared = _preparation.result()
     except EngineUnavailable as exc:
         print(f"\ncompose tests skipped: {exc}")
         pytest.skip(f"no Docker engine: {exc}")
-    yield engine
-    engine.close()
+    print(f"\ncompose: set-up {prepared.seconds} s, waited {time.monotonic() - start:.0f} s for it")
+    return prepared
 
 
 @pytest.fixture(scope="session")
-def project(engine: Engine) -> Iterator[ComposeProject]:
-    """The service of docker-compose.yml (+ the test override), built and up, alice's and bob's keys."""
-    start = time.monotonic()
-    base = engine.base_image()
-    base_s = time.monotonic() - start
+def project(prepared: Prepared) -> Iterator[ComposeProject]:
+    """The service of docker-compose.yml (+ the test override), up, alice's and bob's keys."""
     # The soak kills workers every few seconds: a job may need more attempts than the default 3.
-    project = ComposeProject(engine, base, api_keys=TEST_KEYS, max_attempts=10)
+    project = ComposeProject(prepared.engine, prepared.base_image, api_keys=TEST_KEYS, max_attempts=10)
     try:
-        build_s = project.build()
         start = time.monotonic()
         project.up()
         project.wait_workers("reconstruct-worker", 1)
         project.wait_workers("inpaint-worker", 1)
-        print(f"\ncompose: base image {base_s:.0f} s, build {build_s:.0f} s, up {time.monotonic() - start:.0f} s")
+        print(f"\ncompose: up {time.monotonic() - start:.0f} s")
         yield project
     except BaseException:
         print(project.logs())

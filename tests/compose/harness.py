@@ -52,7 +52,8 @@ class EngineUnavailable(RuntimeError):
 
 
 def _run(argv: list[str], timeout_s: float = 120, check: bool = True, **kwargs) -> subprocess.CompletedProcess:
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=timeout_s, stdin=subprocess.DEVNULL, **kwargs)
+    kwargs.setdefault("stdin", subprocess.DEVNULL)
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=timeout_s, **kwargs)
     if check and done.returncode != 0:
         raise RuntimeError(f"`{' '.join(argv)}` exited with {done.returncode}:\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}")
     return done
@@ -246,7 +247,7 @@ class ComposeProject:
     def run_inpainter(self, backend: str, weights: Path | None) -> str:
         """Start the inpainter image as compose's `inpaint-<backend>` runs it, without the GPU
         (none here), `weights` mounted at its weights folder; the container id (see `close`)."""
-        name = f"{self.name}_inpaint-{backend}_run"
+        name = f"{self.name}_inpaint-{backend}_run_{uuid.uuid4().hex[:6]}"
         argv = ["docker", "run", "-d", "--name", name, "--network", "host",
                 "--label", f"com.docker.compose.project={self.name}",
                 "-e", f"G4SPLAT_REDIS_URL=redis://127.0.0.1:{self.redis_port}/0",

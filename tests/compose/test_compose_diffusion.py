@@ -23,9 +23,7 @@ def _tiny_weights(backend: str, out: Path) -> None:
 
 
 def test_the_see3d_worker_needs_its_weights_and_then_serves_its_queue(project, tmp_path):
-    seconds = project.build_inpainter()
-    print(f"\ncompose: inpainter image build {seconds:.0f} s")
-
+    # The image was built by the background set-up (conftest.py) with the reconstructor's.
     refused = project.run_inpainter("see3d", weights=None)
     assert project.wait_exit(refused) != 0
     log = project.container_logs(refused)

@@ -10,6 +10,20 @@ from pathlib import Path
 from typing import Any
 
 
+def _process_umask() -> int:
+    # Read once, at import, while the process is still single-threaded: os.umask can only be
+    # read by setting it.
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+# mkstemp makes its file 0600; a published file gets the mode open() would have given it, so
+# that outputs, artifacts and weights stay readable by whoever may read their folder (the
+# services' containers run as another user than the one who wrote the weights, for one).
+_FILE_MODE = 0o666 & ~_process_umask()
+
+
 def _fsync_dir(folder: Path) -> None:
     fd = os.open(folder, os.O_RDONLY)
     try:
@@ -42,6 +56,7 @@ def atomic_write_with(path: str | os.PathLike[str], writer: Callable[[str], Any]
     fd, tmp = tempfile.mkstemp(prefix=f".{final.stem}.", suffix=final.suffix, dir=final.parent)
     os.close(fd)
     try:
+        os.chmod(tmp, _FILE_MODE)
         writer(tmp)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
