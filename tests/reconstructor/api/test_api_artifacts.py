@@ -82,3 +82,22 @@ def test_missing_artifacts_are_404(client: TestClient, finished_job):
         resp = client.get(f"/v1/jobs/{job_id}/artifacts/{name}")
         assert resp.status_code == 404, name
         assert resp.json()["error"]["code"] in ("artifact_not_found", "not_found")
+
+
+def test_every_served_content_type_is_documented(client: TestClient, finished_job, store: JobStore):
+    """What a download's Content-Type says is among the schema's 200 content types (schemathesis'
+    ST105 found a glb served as model/gltf-binary where only octet-stream was documented)."""
+    job_id, _ = finished_job
+    out = store.out_dir(job_id)
+    for name in ("mesh.glb", "mesh.obj", "metrics.json"):
+        (out / name).write_bytes(b"{}")
+    store.update(job_id, lambda r: r.evolve(artifacts=describe_artifacts(out)))
+    operation = client.get("/openapi.json").json()["paths"]["/v1/jobs/{job_id}/artifacts/{name}"]["get"]
+    documented = set(operation["responses"]["200"]["content"])
+    served = set()
+    for name in ("mesh.glb", "mesh.obj", "metrics.json", "mesh.ply", "renders.zip"):
+        resp = client.get(f"/v1/jobs/{job_id}/artifacts/{name}")
+        assert resp.status_code == 200, (name, resp.text)
+        served.add(resp.headers["Content-Type"].split(";")[0])
+    assert served == {"model/gltf-binary", "model/obj", "application/json", "application/octet-stream", "application/zip"}
+    assert served <= documented, served - documented

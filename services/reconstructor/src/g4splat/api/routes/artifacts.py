@@ -24,6 +24,12 @@ _MEDIA_TYPES = {
 }
 
 
+# What a download may be, for the schema: a client learns each file's type from the table above.
+_DOWNLOAD_CONTENT = {media.split(";")[0]: {"schema": {"type": "string", "format": "binary"}}
+                     for media in dict.fromkeys(_MEDIA_TYPES.values())}
+_DOWNLOAD_CONTENT.setdefault("application/octet-stream", {"schema": {"type": "string", "format": "binary"}})
+
+
 def _etag_matches(if_none_match: str, etag: str) -> bool:
     tags = [t.strip().removeprefix("W/") for t in if_none_match.split(",")]
     return "*" in tags or etag in tags
@@ -36,8 +42,9 @@ def _etag_matches(if_none_match: str, etag: str) -> bool:
     operation_id="get_job_artifact",
     summary="Download an artifact",
     responses={
-        200: {"description": "The file.", "content": {"application/octet-stream": {}}},
-        206: {"description": "The requested byte range."},
+        200: {"description": "The file, typed by its extension.", "content": _DOWNLOAD_CONTENT},
+        206: {"description": "The requested byte range (several: multipart/byteranges).",
+              "content": {**_DOWNLOAD_CONTENT, "multipart/byteranges": {"schema": {"type": "string", "format": "binary"}}}},
         304: {"description": "The client's copy (If-None-Match) is current."},
         416: {"description": "The Range lies outside the file."},
         **error_responses(401, 404),
