@@ -258,6 +258,9 @@ class ComposeProject:
         argv += [INPAINTER_IMAGE, "g4splat", "worker", "inpaint", "--pool", "prefork", "--concurrency", "1"]
         return _run(argv).stdout.strip()
 
+    def is_running(self, container: str) -> bool:
+        return _run(["docker", "inspect", "--format", "{{.State.Running}}", container]).stdout.strip() == "true"
+
     def wait_exit(self, container: str, timeout_s: float = 180) -> int:
         return int(_run(["docker", "wait", container], timeout_s=timeout_s).stdout.strip())
 
@@ -307,7 +310,7 @@ class ComposeProject:
         _run(["docker", "kill", "--signal", "KILL", container])
         deadline = time.monotonic() + restart_wait_s
         while time.monotonic() < deadline:
-            if _run(["docker", "inspect", "--format", "{{.State.Running}}", container]).stdout.strip() == "true":
+            if self.is_running(container):
                 return
             time.sleep(0.5)
         _run(["docker", "start", container])

@@ -34,6 +34,6 @@ def test_the_see3d_worker_needs_its_weights_and_then_serves_its_queue(project, t
     serving = project.run_inpainter("see3d", weights=weights)
     deadline = time.monotonic() + 300
     while " ready." not in (log := project.container_logs(serving)):
-        assert time.monotonic() < deadline, log
+        assert time.monotonic() < deadline and project.is_running(serving), log
         time.sleep(1)
     assert "inpaint.see3d" in log, log

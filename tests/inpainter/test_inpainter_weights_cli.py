@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+from g4splat_shared.atomic import FILE_MODE
 from safetensors.torch import load_file, save_file
 
 from g4splat.cli import main as g4splat_main
@@ -28,6 +29,13 @@ def test_tiny_then_check_then_a_renamed_tensor_fails_the_check(tmp_path, capsys)
     assert "2 problem(s)" in err
     assert f"{file}: missing tensor decoder.conv_out.weight" in err
     assert f"{file}: unexpected tensor decoder.conv_out.weight_x" in err
+
+
+def test_tiny_weights_are_readable_by_the_workers_user(tmp_path):
+    """safetensors writes 0600; the images' workers run as another user than the writer."""
+    assert inpainter_main(["weights", "tiny", "--backend", "diffusers", "--out", str(tmp_path)]) == 0
+    modes = {path.stat().st_mode & 0o777 for path in (tmp_path / "diffusers").rglob("*") if path.is_file()}
+    assert modes == {FILE_MODE}, {f"{m:o}" for m in modes}
 
 
 def test_check_of_an_empty_folder_lists_what_is_missing(tmp_path, capsys):

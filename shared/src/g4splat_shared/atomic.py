@@ -21,7 +21,7 @@ def _process_umask() -> int:
 # mkstemp makes its file 0600; a published file gets the mode open() would have given it, so
 # that outputs, artifacts and weights stay readable by whoever may read their folder (the
 # services' containers run as another user than the one who wrote the weights, for one).
-_FILE_MODE = 0o666 & ~_process_umask()
+FILE_MODE = 0o666 & ~_process_umask()
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -56,7 +56,7 @@ def atomic_write_with(path: str | os.PathLike[str], writer: Callable[[str], Any]
     fd, tmp = tempfile.mkstemp(prefix=f".{final.stem}.", suffix=final.suffix, dir=final.parent)
     os.close(fd)
     try:
-        os.chmod(tmp, _FILE_MODE)
+        os.chmod(tmp, FILE_MODE)
         writer(tmp)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from g4splat_shared.atomic import FILE_MODE
 from g4splat_shared.enums import InpainterBackend
 
 from g4splat_inpainter.backends import DIFFUSION_PACKAGES, diffusion_module
@@ -40,4 +41,9 @@ def write_tiny_weights(backend: InpainterBackend | str, folder: Path, seed: int 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     diffusion_module(backend, "weights").write_tiny_weights(folder, seed=seed)
+    # safetensors writes its files 0600; weights are read by the workers, which may run as
+    # another user (the images' g4splat), so they get the mode open() would have given them.
+    for path in folder.rglob("*"):
+        if path.is_file():
+            path.chmod(FILE_MODE)
     return folder

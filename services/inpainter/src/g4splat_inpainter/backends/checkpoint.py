@@ -8,6 +8,7 @@ then the tensor, then what is wrong.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
@@ -139,6 +140,9 @@ def check_module_file(
         if not file.is_file():
             problems.append(f"{file}: missing shard")
             continue
+        if not os.access(file, os.R_OK):
+            problems.append(f"{file}: not readable by this process (uid {os.getuid()}, mode {file.stat().st_mode & 0o777:o})")
+            return
         try:
             found.update(tensor_shapes(file))
         except Exception as exc:  # a truncated or foreign file: say which and why
