@@ -42,6 +42,8 @@ _TRAIN_TEST: dict[str, Any] = {
     "dense_init_points": 2_000,
     "bare_view_init_points": 200,
     "history_interval": 5,
+    # Test jobs train for seconds; the compose soak kills their workers every few seconds.
+    "snapshot_interval_s": 2.0,
     "sh_increase_interval": 10,
     "densify_from": 5,
     "densify_until": 15,

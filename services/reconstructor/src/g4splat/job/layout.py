@@ -52,6 +52,8 @@ PLANES_INDEX_FILE = "planes_index.json"
 PLANES_MEMBERSHIP_FILE = "global_planes.json"
 TRAIN_CHECKPOINT_FILE = WORK_DIR / "train" / "surfels.pt"
 TRAIN_HISTORY_FILE = WORK_DIR / "train" / "history.json"
+# The training state while the stage runs (g4splat.train.snapshot); removed once it finishes.
+TRAIN_SNAPSHOT_FILE = WORK_DIR / "train" / "snapshot.pt"
 LOOP_CHECKPOINT = "surfels.pt"
 LOOP_RECORD = "loop.json"
 

@@ -73,6 +73,12 @@ class TrainConfig(BaseModel):
     history_interval: int = Field(
         50, ge=1, description="Loss history is recorded every this many iterations."
     )
+    snapshot_interval_s: float = Field(
+        30.0,
+        gt=0.0,
+        description="The training stage saves its whole state at most this often (seconds; not "
+        "in the papers), so that a worker killed mid-training resumes from there.",
+    )
     background: tuple[float, float, float] = Field(
         (0.0, 0.0, 0.0), description="Background colour composited behind the surfels (2DGS: black)."
     )

@@ -5,19 +5,23 @@ through the MAtCha structure loss; when the planes stage ran too (`work/planes/`
 plane-aware depths and normals supervise them instead (G4Splat's `pm` rows).
 
 Saves the trained surfels to `work/train/surfels.pt` (atomic) and the loss history to
-`work/train/history.json`. The generative loops train again from these (`work/loop{k}/`);
+`work/train/history.json`. While it trains it keeps a snapshot of the whole training state in
+`work/train/snapshot.pt` (every `train.snapshot_interval_s`), from which a job whose worker died
+goes on instead of starting the stage over. The generative loops train again from these (`work/loop{k}/`);
 later stages read the newest surfels through `g4splat.job.layout.current_surfels_path`.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import asdict
 from typing import Any
 
 from g4splat_shared.atomic import atomic_write_json
 
 from g4splat.job.context import JobContext
-from g4splat.job.layout import TRAIN_CHECKPOINT_FILE, TRAIN_HISTORY_FILE
+from g4splat.job.layout import TRAIN_CHECKPOINT_FILE, TRAIN_HISTORY_FILE, TRAIN_SNAPSHOT_FILE
 from g4splat.train.initial import initial_surfels, training_views
 
 
@@ -26,6 +30,8 @@ class TrainStage:
 
     def run(self, ctx: JobContext) -> dict[str, Any]:
         from g4splat.render.checkpoint import save_checkpoint
+        from g4splat.render.surfel_model import SurfelModel
+        from g4splat.train.snapshot import load_snapshot, save_snapshot
         from g4splat.train.trainer import train_surfels
 
         config = ctx.config.train
@@ -33,6 +39,12 @@ class TrainStage:
         train_views = training_views(ctx)
         model = initial_surfels(ctx, train_views)
         initial = model.num_surfels
+        snapshot_path = ctx.out_dir / TRAIN_SNAPSHOT_FILE
+        fingerprint = _fingerprint(ctx, initial, len(train_views))
+        resume = load_snapshot(snapshot_path, fingerprint)
+        if resume is not None:
+            model = SurfelModel.from_state(resume.model).to(model.means.device)
+            ctx.note(f"train resumed from its snapshot at iteration {resume.iteration}")
         result = train_surfels(
             model,
             train_views,
@@ -41,6 +53,9 @@ class TrainStage:
             raster=raster,
             progress=ctx.report,
             should_stop=ctx.is_canceled,
+            resume=resume,
+            on_snapshot=lambda snapshot: save_snapshot(snapshot, snapshot_path),
+            fingerprint=fingerprint,
         )
         ctx.check()
         for text in result.notes:
@@ -51,6 +66,7 @@ class TrainStage:
             ctx.out_dir / TRAIN_HISTORY_FILE,
             [{"iteration": h.iteration, "surfels": h.num_surfels, **asdict(h.losses)} for h in result.history],
         )
+        snapshot_path.unlink(missing_ok=True)
         return {
             "iterations": result.iterations,
             "initial_surfels": initial,
@@ -61,3 +77,15 @@ class TrainStage:
             "backend": result.backend.value,
             "train_resolution": [train_views[0].camera.width, train_views[0].camera.height],
         }
+
+
+def _fingerprint(ctx: JobContext, initial_surfels: int, views: int) -> str:
+    """What makes two trainings the same run: the settings that shape it, the seed and inputs."""
+    what = {
+        "train": ctx.config.train.model_dump(mode="json", exclude={"snapshot_interval_s"}),
+        "raster": ctx.config.raster.model_dump(mode="json"),
+        "seed": ctx.seed,
+        "initial_surfels": initial_surfels,
+        "views": views,
+    }
+    return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()

@@ -10,10 +10,11 @@ same inputs and seed give bit-identical parameters.
 
 from __future__ import annotations
 
+import copy
 import random
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 import torch
@@ -48,6 +49,7 @@ from g4splat.train.losses import (
     supervision_valid,
 )
 from g4splat.train.optim import SurfelOptimizer, scene_extent
+from g4splat.train.snapshot import TrainSnapshot
 
 
 @dataclass(frozen=True)
@@ -294,6 +296,9 @@ def train_surfels(
     raster: RasterConfig | None = None,
     progress: Callable[[float, str], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    resume: TrainSnapshot | None = None,
+    on_snapshot: Callable[[TrainSnapshot], None] | None = None,
+    fingerprint: str = "",
 ) -> TrainResult:
     """Optimise `model` in place on `views` for `config.iterations` iterations.
 
@@ -307,6 +312,11 @@ def train_surfels(
             whose native build is unavailable falls back to 'torch' (recorded in `notes`).
         progress: called with (fraction done, message) every `history_interval` iterations.
         should_stop: polled every iteration; True ends training early (`stopped`).
+        resume: a snapshot of this run to go on from; `model` must then be
+            `SurfelModel.from_state(resume.model)` (on the training device).
+        on_snapshot: called with the whole training state at most every
+            `config.snapshot_interval_s` seconds (never after the last iteration).
+        fingerprint: identifies the run in the snapshots it makes.
     Returns:
         a TrainResult.
     """
@@ -318,7 +328,10 @@ def train_surfels(
     device = model.means.device
     prepared = [_prepare(v, device) for v in views]
     centres = np.stack([v.camera.center for v in views])
-    extent = scene_extent(centres, margin=c.extent_margin, points=model.means.detach().cpu().numpy())
+    if resume is None:
+        extent = scene_extent(centres, margin=c.extent_margin, points=model.means.detach().cpu().numpy())
+    else:
+        extent = resume.extent
     background = torch.tensor(c.background, dtype=torch.float32, device=device)
 
     optimizer = SurfelOptimizer(model, c, extent)
@@ -329,9 +342,20 @@ def train_surfels(
     history: list[HistoryRecord] = []
     reports: list[DensifyReport] = []
     done = 0
+    if resume is not None:
+        optimizer.adam.load_state_dict(resume.adam)
+        stats.grad_sum, stats.seen, stats.max_radii = (resume.stats[k].to(device) for k in ("grad_sum", "seen", "max_radii"))
+        order_rng.setstate(resume.order_state)
+        generator.set_state(resume.generator_state)
+        stack = list(resume.stack)
+        history = [HistoryRecord(h["iteration"], LossValues(**h["losses"]), h["num_surfels"]) for h in resume.history]
+        reports = list(resume.reports)
+        done = resume.iteration
     stopped = False
+    terms: LossTerms | None = None
+    last_snapshot = time.monotonic()
 
-    for it in range(1, c.iterations + 1):
+    for it in range(done + 1, c.iterations + 1):
         if should_stop is not None and should_stop():
             stopped = True
             break
@@ -372,9 +396,19 @@ def train_surfels(
             if progress is not None:
                 message = f"iteration {it}/{c.iterations}: loss {record.losses.total:.4f}, {record.num_surfels} surfels"
                 progress(it / c.iterations, message)
+        if on_snapshot is not None and it < c.iterations and time.monotonic() - last_snapshot >= c.snapshot_interval_s:
+            # Copies: the live tensors go on changing in place after this call.
+            on_snapshot(TrainSnapshot(
+                fingerprint=fingerprint, iteration=it, model=copy.deepcopy(model.to_state()),
+                adam=copy.deepcopy(optimizer.adam.state_dict()),
+                stats={"grad_sum": stats.grad_sum.clone(), "seen": stats.seen.clone(), "max_radii": stats.max_radii.clone()},
+                order_state=order_rng.getstate(), generator_state=generator.get_state(), stack=tuple(stack),
+                history=tuple(asdict(h) for h in history), reports=tuple(reports), extent=extent,
+            ))  # fmt: skip
+            last_snapshot = time.monotonic()
 
     last = LossValues()
-    if done:
+    if terms is not None:
         last = terms.values()
         if not history or history[-1].iteration != done:
             history.append(HistoryRecord(iteration=done, losses=last, num_surfels=model.num_surfels))
