@@ -30,7 +30,7 @@ from g4splat.render.surfels import torch_device
 from g4splat.render.views import TrainView
 from g4splat.train.config import TrainConfig
 from g4splat.train.initial import initial_surfels, training_views
-from g4splat.train.trainer import train_surfels
+from g4splat.train.resumable import train_resumably
 
 
 def loop_train_config(train: TrainConfig, g: GenerativeConfig) -> TrainConfig:
@@ -76,15 +76,10 @@ def train_loop(
         save_checkpoint(model, layout.loop_checkpoint(ctx.out_dir, loop), metadata={"iterations": 0, "loop": loop})
         return {"mode": g.loop_training.value, "iterations": 0, "views": len(views), "surfels": model.num_surfels}
     config = loop_train_config(ctx.config.train, g)
-    result = train_surfels(
-        model,
-        views,
-        config,
-        seed=ctx.seed + loop,
-        raster=ctx.config.raster,
+    result = train_resumably(
+        ctx, model, views, config, seed=ctx.seed + loop, snapshot_path=layout.loop_snapshot(ctx.out_dir, loop),
         progress=lambda fraction, message: ctx.report(0.5 + 0.5 * fraction, message),
-        should_stop=ctx.is_canceled,
-    )
+    )  # fmt: skip
     ctx.check()
     for text in result.notes:
         ctx.note(text)

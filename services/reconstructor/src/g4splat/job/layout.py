@@ -85,6 +85,11 @@ def loop_dir(out_dir: Path, loop: int) -> Path:
     return Path(out_dir) / WORK_DIR / f"loop{loop}"
 
 
+def loop_snapshot(out_dir: Path, loop: int) -> Path:
+    """Loop `loop`'s training state while it trains (g4splat.train.snapshot)."""
+    return loop_dir(out_dir, loop) / "snapshot.pt"
+
+
 def loop_checkpoint(out_dir: Path, loop: int) -> Path:
     """The surfels after loop `loop` (1-based)."""
     return loop_dir(out_dir, loop) / LOOP_CHECKPOINT

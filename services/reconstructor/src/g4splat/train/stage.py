@@ -13,8 +13,6 @@ later stages read the newest surfels through `g4splat.job.layout.current_surfels
 
 from __future__ import annotations
 
-import hashlib
-import json
 from dataclasses import asdict
 from typing import Any
 
@@ -30,33 +28,16 @@ class TrainStage:
 
     def run(self, ctx: JobContext) -> dict[str, Any]:
         from g4splat.render.checkpoint import save_checkpoint
-        from g4splat.render.surfel_model import SurfelModel
-        from g4splat.train.snapshot import load_snapshot, save_snapshot
-        from g4splat.train.trainer import train_surfels
+        from g4splat.train.resumable import train_resumably
 
         config = ctx.config.train
-        raster = ctx.config.raster
         train_views = training_views(ctx)
         model = initial_surfels(ctx, train_views)
         initial = model.num_surfels
-        snapshot_path = ctx.out_dir / TRAIN_SNAPSHOT_FILE
-        fingerprint = _fingerprint(ctx, initial, len(train_views))
-        resume = load_snapshot(snapshot_path, fingerprint)
-        if resume is not None:
-            model = SurfelModel.from_state(resume.model).to(model.means.device)
-            ctx.note(f"train resumed from its snapshot at iteration {resume.iteration}")
-        result = train_surfels(
-            model,
-            train_views,
-            config,
-            seed=ctx.seed,
-            raster=raster,
+        result = train_resumably(
+            ctx, model, train_views, config, seed=ctx.seed, snapshot_path=ctx.out_dir / TRAIN_SNAPSHOT_FILE,
             progress=ctx.report,
-            should_stop=ctx.is_canceled,
-            resume=resume,
-            on_snapshot=lambda snapshot: save_snapshot(snapshot, snapshot_path),
-            fingerprint=fingerprint,
-        )
+        )  # fmt: skip
         ctx.check()
         for text in result.notes:
             ctx.note(text)
@@ -66,7 +47,6 @@ class TrainStage:
             ctx.out_dir / TRAIN_HISTORY_FILE,
             [{"iteration": h.iteration, "surfels": h.num_surfels, **asdict(h.losses)} for h in result.history],
         )
-        snapshot_path.unlink(missing_ok=True)
         return {
             "iterations": result.iterations,
             "initial_surfels": initial,
@@ -78,14 +58,3 @@ class TrainStage:
             "train_resolution": [train_views[0].camera.width, train_views[0].camera.height],
         }
 
-
-def _fingerprint(ctx: JobContext, initial_surfels: int, views: int) -> str:
-    """What makes two trainings the same run: the settings that shape it, the seed and inputs."""
-    what = {
-        "train": ctx.config.train.model_dump(mode="json", exclude={"snapshot_interval_s"}),
-        "raster": ctx.config.raster.model_dump(mode="json"),
-        "seed": ctx.seed,
-        "initial_surfels": initial_surfels,
-        "views": views,
-    }
-    return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()
