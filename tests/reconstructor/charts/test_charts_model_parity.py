@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from g4splat.charts.blocked_mlp import blocked_mlp, linear_layers
+from g4splat.charts.blocked_mlp import HiddenStore, blocked_mlp, linear_layers
 from g4splat.charts.config import ChartsConfig
 from g4splat.charts.model import ChartDeformation, depth_bin_coordinates
 from g4splat.geometry.projection import pixel_grid, to_grid
@@ -74,13 +74,36 @@ def test_blocked_mlp_matches_nn_sequential(rows, block):
     mlp = nn.Sequential(nn.Linear(6, 5), nn.ReLU(), nn.Linear(5, 5), nn.ReLU(), nn.Linear(5, 2))
     x = torch.randn(rows, 6, generator=g, requires_grad=True)
     weight = torch.randn(rows, 2, generator=g)
-    fast = blocked_mlp(x, linear_layers(mlp), block=block)
+    fast = blocked_mlp(x, linear_layers(mlp), HiddenStore(), block=block)
     reference = mlp(x)
     assert torch.allclose(fast, reference, atol=1e-6)
     fast_grads = torch.autograd.grad((fast * weight).sum(), [x, *mlp.parameters()])
     reference_grads = torch.autograd.grad((reference * weight).sum(), [x, *mlp.parameters()])
     for a, b in zip(fast_grads, reference_grads, strict=True):
         assert torch.allclose(a, b, atol=1e-5)
+
+
+@pytest.mark.parametrize("rows,block", [(50, 7), (10, 100)])
+def test_blocked_mlp_without_grad_matches_nn_sequential(rows, block):
+    g = torch.Generator().manual_seed(rows)
+    mlp = nn.Sequential(nn.Linear(6, 5), nn.ReLU(), nn.Linear(5, 3), nn.ReLU(), nn.Linear(3, 2))
+    x = torch.randn(rows, 6, generator=g)
+    with torch.no_grad():
+        assert torch.allclose(blocked_mlp(x, linear_layers(mlp), HiddenStore(), block=block), mlp(x), atol=1e-6)
+
+
+def test_blocked_mlp_store_is_reused_and_a_stale_backward_is_refused():
+    g = torch.Generator().manual_seed(0)
+    mlp = nn.Sequential(nn.Linear(4, 8), nn.ReLU(), nn.Linear(8, 1))
+    x = torch.randn(30, 4, generator=g, requires_grad=True)
+    store = HiddenStore()
+    first = blocked_mlp(x, linear_layers(mlp), store, block=8)
+    second = blocked_mlp(2.0 * x, linear_layers(mlp), store, block=8)
+    second.sum().backward()  # the latest forward's backward reads what it wrote
+    reference = torch.autograd.grad(mlp(2.0 * x).sum(), x)[0]
+    assert torch.allclose(x.grad, reference, atol=1e-6)
+    with pytest.raises(RuntimeError, match="modified by an inplace operation"):
+        first.sum().backward()
 
 
 def test_linear_layers_refuses_other_stacks():

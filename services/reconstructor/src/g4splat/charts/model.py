@@ -17,7 +17,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from g4splat.charts.blocked_mlp import blocked_mlp, linear_layers
+from g4splat.charts.blocked_mlp import HiddenStore, blocked_mlp, linear_layers
 from g4splat.geometry.projection import pixel_grid
 
 
@@ -109,6 +109,7 @@ class ChartDeformation(nn.Module):
             width_in = mlp_width
         layers.append(nn.Linear(width_in, 1))
         self.mlp = nn.Sequential(*layers)
+        self.hidden_store = HiddenStore()
         for layer in self.mlp:
             if isinstance(layer, nn.Linear):
                 nn.init.xavier_uniform_(layer.weight, generator=generator)
@@ -159,7 +160,8 @@ class ChartDeformation(nn.Module):
     def forward(self) -> ChartState:
         features = self.features()
         n, h, w, f = features.shape
-        offset = self.deformation_radius * blocked_mlp(features.reshape(-1, f), linear_layers(self.mlp)).reshape(n, h, w)
+        mlp_out = blocked_mlp(features.reshape(-1, f), linear_layers(self.mlp), self.hidden_store)
+        offset = self.deformation_radius * mlp_out.reshape(n, h, w)
         depth = self.initial_depth + offset / self.ray_norm
         return ChartState(depth=depth, confidence=1.0 + torch.exp(self.confidence_logit))
 
