@@ -6,7 +6,13 @@ import numpy as np
 import torch
 from charts_analytic import wall_camera, wall_depth
 
-from g4splat.charts.losses import alignment_loss, cross_chart_depth_errors, pair_projection
+from g4splat.charts.losses import (
+    alignment_loss,
+    cross_chart_depth_errors,
+    matched_alignment_loss,
+    matched_pairs,
+    pair_projection,
+)
 from g4splat.geometry.projection import backproject, camera_tensors, inside_image, project, sample_map
 
 
@@ -63,3 +69,21 @@ def test_a_precomputed_projection_gives_the_same_errors():
     projection = pair_projection(K, w2c, depth.shape[1], depth.shape[2], depth.dtype)
     for given, computed in zip(cross_chart_depth_errors(depth, K, w2c, projection), cross_chart_depth_errors(depth, K, w2c), strict=True):
         assert torch.equal(given, computed)
+
+
+def test_matched_alignment_loss_matches_the_all_pairs_one():
+    depth, K, w2c = _inputs()
+    matches = torch.rand(3, 3, *depth.shape[1:], generator=torch.Generator().manual_seed(1)) > 0.3
+    matches[0, 2] = False  # a pair without any match
+    projection = pair_projection(K, w2c, depth.shape[1], depth.shape[2], depth.dtype)
+    pairs = matched_pairs(matches, projection)
+    assert pairs.valid.sum() == (matches & ~torch.eye(3, dtype=torch.bool)[:, :, None, None]).sum()
+    moved = (depth + 0.02 * torch.randn(depth.shape, generator=torch.Generator().manual_seed(2))).requires_grad_()
+    fast = matched_alignment_loss(moved, pairs)
+    slow = alignment_loss(moved, K, w2c, matches, projection)
+    assert float(slow.detach()) > 0
+    assert torch.allclose(fast, slow, rtol=1e-5)
+    (fast_grad,) = torch.autograd.grad(fast, moved)
+    (slow_grad,) = torch.autograd.grad(slow, moved)
+    assert float(slow_grad.abs().max()) > 0
+    assert torch.allclose(fast_grad, slow_grad, rtol=1e-5, atol=1e-6 * float(slow_grad.abs().max()))

@@ -26,11 +26,12 @@ from g4splat.charts.config import ChartsConfig
 from g4splat.charts.losses import (
     ChartPoints,
     ChartStructure,
-    PairProjection,
-    alignment_loss,
+    MatchedPairs,
     chart_structure,
     curvature_structure_loss,
     initial_matches,
+    matched_alignment_loss,
+    matched_pairs,
     normal_structure_loss,
     pair_projection,
     sparse_fit_loss,
@@ -127,6 +128,8 @@ class ChartProblem:
         measured: [N, H, W] bool, where the input depth was known.
         scale: scene units -> alignment frame.
         K: [N, 3, 3]; w2c: [N, 4, 4] with translations scaled.
+        matches: [N, N, H, W] bool, the pairs' matched pixels on the initial charts (fixed);
+            pairs: their entries as the alignment term evaluates them (`matched_pairs`).
     """
 
     config: ChartsConfig
@@ -140,7 +143,7 @@ class ChartProblem:
     optimizer: torch.optim.Optimizer
     initial_structure: ChartStructure
     matches: Tensor
-    projection: PairProjection
+    pairs: MatchedPairs
 
 
 @dataclass(frozen=True)
@@ -198,6 +201,7 @@ def prepare_charts(
         deformation_radius=config.deformation_radius_factor * config.target_scale,
         generator=generator,
     ).to(device)
+    matches = initial_matches(initial, K, w2c, config.attraction_threshold * config.target_scale)
     groups = model.parameter_groups()
     optimizer = torch.optim.Adam(
         [
@@ -218,8 +222,8 @@ def prepare_charts(
         model=model,
         optimizer=optimizer,
         initial_structure=chart_structure(initial, K),
-        matches=initial_matches(initial, K, w2c, config.attraction_threshold * config.target_scale),
-        projection=pair_projection(K, w2c, h, w, initial.dtype),
+        matches=matches,
+        pairs=matched_pairs(matches, pair_projection(K, w2c, h, w, initial.dtype)),
     )
 
 
@@ -238,7 +242,7 @@ def chart_step(problem: ChartProblem, mark: Callable[[str], None] | None = None)
     curvature = curvature_structure_loss(structure, p.initial_structure)
     done("structure_losses")
     if len(p.chart_points) > 1:
-        alignment = alignment_loss(state.depth, p.K, p.w2c, p.matches, p.projection)
+        alignment = matched_alignment_loss(state.depth, p.pairs)
     else:
         alignment = state.depth.sum() * 0.0
     total = (

@@ -188,3 +188,64 @@ def alignment_loss(
     errors, seen = cross_chart_depth_errors(depth, K, world_to_camera, projection)
     keep = matches & seen
     return torch.where(keep, errors, torch.zeros_like(errors)).mean()
+
+
+@dataclass(frozen=True)
+class MatchedPairs:
+    """The entries of `initial_matches` that can disagree, set up once per alignment: off the
+    diagonal (a chart seen from its own camera lands on its own pixel, error 0), grouped by
+    target chart j into rows padded to the longest.
+
+    `alignment_loss` projects every pixel of every chart into every camera each iteration,
+    though the matches never change and about half the entries are unmatched; this keeps,
+    per matched entry, only its source pixel and its `PairProjection` coefficients.
+    """
+
+    source: Tensor  # [N (target), M] long: flat index i * H * W + p of the source pixel (0 in padding)
+    A: Tensor  # [3, N, M]: A[j, i, p] by component (0 in padding)
+    c: Tensor  # [3, N, M]: c[j, i] by component (0 in padding)
+    valid: Tensor  # [N, M] bool: False in padding
+    entries: int  # N x N x H x W, the mean's denominator (as in `alignment_loss`)
+
+
+def matched_pairs(matches: Tensor, projection: PairProjection) -> MatchedPairs:
+    """`MatchedPairs` of matches [N, N, H, W] bool (`initial_matches`) and the cameras' `projection`."""
+    n = matches.shape[0]
+    off_diagonal = matches & ~torch.eye(n, dtype=torch.bool, device=matches.device)[:, :, None, None]
+    per_target = [torch.nonzero(off_diagonal[j].reshape(-1))[:, 0] for j in range(n)]
+    longest = max(1, max(len(s) for s in per_target))
+    source = torch.zeros(n, longest, dtype=torch.long, device=matches.device)
+    valid = torch.zeros(n, longest, dtype=torch.bool, device=matches.device)
+    A = projection.A.new_zeros(3, n, longest)
+    c = projection.c.new_zeros(3, n, longest)
+    pixels = matches[0, 0].numel()
+    for j, flat in enumerate(per_target):
+        count = len(flat)
+        source[j, :count], valid[j, :count] = flat, True
+        A[:, j, :count] = projection.A[j].reshape(-1, 3)[flat].T
+        c[:, j, :count] = projection.c[j, flat // pixels, 0, 0].T
+    return MatchedPairs(source=source, A=A, c=c, valid=valid, entries=matches.numel())
+
+
+def matched_alignment_loss(depth: Tensor, pairs: MatchedPairs) -> Tensor:
+    """`alignment_loss` of the matches `pairs` holds, on their entries only.
+
+    Each entry's gap is computed with the same operations as in `cross_chart_depth_errors`;
+    only the order of the final sum differs.
+
+    Args:
+        depth: [N, H, W].
+        pairs: `matched_pairs` of the alignment's matches and cameras.
+    Returns:
+        scalar.
+    """
+    n, h, w = depth.shape
+    d = depth.reshape(-1).index_select(0, pairs.source.reshape(-1)).reshape(pairs.source.shape)  # [N, M]
+    x, y, z = (d * pairs.A[k] + pairs.c[k] for k in range(3))
+    safe_z = torch.where(z.abs() > 1e-12, z, torch.full_like(z, 1e-12))
+    u, v = x / safe_z, y / safe_z
+    inside = pairs.valid & (z > 1e-6) & (u >= -0.5) & (u <= w - 0.5) & (v >= -0.5) & (v <= h - 0.5)
+    grid = torch.stack([(u + 0.5) / w * 2.0 - 1.0, (v + 0.5) / h * 2.0 - 1.0], dim=-1)[:, None]  # [N, 1, M, 2]
+    sampled = F.grid_sample(depth[:, None], grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    error = (z - sampled[:, 0, 0]).abs()
+    return torch.where(inside, error, torch.zeros_like(error)).sum() / pairs.entries
