@@ -149,13 +149,16 @@ class ChartDeformation(nn.Module):
         sampled = []
         for k, g in enumerate(self.grids):
             ay, ax = getattr(self, f"interpolation_y{k}"), getattr(self, f"interpolation_x{k}")
-            along_x = torch.matmul(ax, g.permute(0, 2, 3, 1))  # [N, h_g, W, C]
-            sampled.append(torch.matmul(ay, along_x.reshape(n, g.shape[2], -1)).reshape(n, h, w, -1))
+            channels, rows, cols = g.shape[1:]
+            # Along x in one product over every chart, channel and grid row: a batch of products
+            # one grid row and C = 8 channels wide runs far below the matrix kernels' speed.
+            along_x = torch.mm(g.reshape(-1, cols), ax.t()).view(n, channels, rows, w)
+            sampled.append(torch.matmul(ay, along_x).permute(0, 2, 3, 1))  # [N, H, W, C]
         encoding = _BinInterpolation.apply(
             self.depth_encoding.reshape(-1, self.depth_encoding.shape[-1]),
             self.bin_lower_row, self.bin_upper_row, self.bin_lower_weight, self.bin_upper_weight,
         )  # fmt: skip
-        return torch.cat(sampled, dim=-1) + encoding.reshape(n, h, w, -1)
+        return torch.cat(sampled, dim=-1).add_(encoding.reshape(n, h, w, -1))
 
     def forward(self) -> ChartState:
         features = self.features()
@@ -181,7 +184,9 @@ class _BinInterpolation(torch.autograd.Function):
     def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, ...]:
         lo, hi, w_lo, w_hi = ctx.saved_tensors
         table = grad.new_zeros(ctx.rows, grad.shape[1])
-        table.index_add_(0, lo, grad * w_lo).index_add_(0, hi, grad * w_hi)
+        weighted = grad * w_lo
+        table.index_add_(0, lo, weighted)
+        table.index_add_(0, hi, torch.mul(grad, w_hi, out=weighted))
         return table, None, None, None, None
 
 
