@@ -47,8 +47,9 @@ class HiddenStore:
         return out
 
 
-def _forward_block(x: Tensor, weights: Sequence[Tensor], biases: Sequence[Tensor], hidden: Sequence[Tensor],
-                   out: Tensor) -> None:  # fmt: skip
+def _forward_block(
+    x: Tensor, weights: Sequence[Tensor], biases: Sequence[Tensor], hidden: Sequence[Tensor], out: Tensor
+) -> None:
     """Rows x [B, F_in] through the MLP into out [B, F_out]; each hidden ReLU output into hidden[l] [B, W_l]."""
     h = x
     for w, b, store in zip(weights[:-1], biases[:-1], hidden, strict=True):
