@@ -19,6 +19,7 @@ import argparse
 import json
 import re
 import sys
+import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -170,7 +171,8 @@ def main() -> int:
     try:
         project.build()
         project.up()
-        uploads = make_uploads(args.workdir / "uploads")
+        # A folder of its own: a scene is never synthesised over an earlier run's.
+        uploads = make_uploads(Path(tempfile.mkdtemp(prefix="uploads-", dir=args.workdir)))
         report = run_soak(project, uploads.scene_zip, args.jobs, args.workers, args.kill_every,
                           restart_redis=not args.no_redis_restart, timeout_s=args.timeout, max_kills=args.max_kills)
     finally:
