@@ -94,6 +94,24 @@ def test_at_most_views_per_loop():
     assert select_views(views, GenerativeConfig(views_per_loop=10), seed=1) == [0, 1, 2, 3, 4]
 
 
+def test_candidates_past_the_last_view_kept_are_never_asked_for():
+    """The loop renders candidates on demand: selection must stop reading once it has its
+    views, and keep what it would keep from the whole list."""
+    seen, a, a_again, b, c, d = (_candidate(), _candidate(unseen_columns=16), _candidate(unseen_columns=16),
+                                 *(_candidate(x=10.0 * i, unseen_columns=16) for i in (1, 2, 3)))  # fmt: skip
+    views = [seen, a, a_again, b, c, d]
+    asked: list[int] = []
+
+    def on_demand():
+        for i, view in enumerate(views):
+            asked.append(i)
+            yield view
+
+    config = GenerativeConfig(views_per_loop=3)
+    assert select_views(on_demand(), config, seed=0) == select_views(views, config, seed=0) == [1, 3, 4]
+    assert asked == [0, 1, 2, 3, 4]
+
+
 def test_candidate_checks_shapes():
     with pytest.raises(ValueError):
         Candidate(_camera(0.0), np.ones((H, W + 1)), np.ones((H, W), dtype=bool))

@@ -7,6 +7,7 @@ opaque and has a depth.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,11 +32,12 @@ class RenderedCandidate:
     candidate: Candidate
 
 
-def render_candidates(ctx: JobContext, model: SurfelModel, candidates: CandidateCameras) -> list[RenderedCandidate]:
-    """Every candidate camera rendered and masked, in order; progress runs from 0.05 to 0.3."""
+def render_candidates(ctx: JobContext, model: SurfelModel, candidates: CandidateCameras) -> Iterator[RenderedCandidate]:
+    """The candidate cameras rendered and masked one by one, in order, as they are asked for
+    (selection stops asking once it has its views: the rest are never rendered); progress runs
+    from 0.05 to 0.3."""
     g = ctx.config.generative
     cameras = candidates.cameras
-    out = []
     for i, (camera, _) in enumerate(cameras):
         ctx.report(0.05 + 0.25 * i / max(len(cameras), 1), f"rendering candidate {i + 1}/{len(cameras)}")
         render = render_view(ctx, model, camera)
@@ -44,5 +46,4 @@ def render_candidates(ctx: JobContext, model: SurfelModel, candidates: Candidate
             seen = visibility_mask(candidates.grid, camera, depth, render.alpha, g, device=ctx.config.device)
         else:
             seen = alpha_mask(render.alpha, g) & np.isfinite(depth)
-        out.append(RenderedCandidate(render, Candidate(camera=camera, depth=depth, seen=seen)))
-    return out
+        yield RenderedCandidate(render, Candidate(camera=camera, depth=depth, seen=seen))

@@ -6,7 +6,7 @@ so that a resumed job never asks twice.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -20,7 +20,7 @@ from g4splat.generative.candidates import CameraOrigin, candidate_cameras
 from g4splat.generative.files import InpaintRecord, SelectedView
 from g4splat.generative.reference_views import ReferenceViews
 from g4splat.generative.rendering import resized, to_uint8
-from g4splat.generative.view_selection import invisible_fraction, select_views
+from g4splat.generative.view_selection import Candidate, invisible_fraction, select_views
 from g4splat.job.context import JobContext
 from g4splat.job.inpaint import InpaintOutput, InpaintTarget, InpaintView
 from g4splat.poses.views import PosedViews, downscaled
@@ -38,8 +38,14 @@ def inpaint_loop(ctx: JobContext, loop: int, model: SurfelModel, references: Ref
     seconds["grid"] = candidates.grid_seconds
 
     clock = time.perf_counter()
-    rendered = render_candidates(ctx, model, candidates)
-    picked = select_views([r.candidate for r in rendered], ctx.config.generative, seed=ctx.seed + loop)
+    rendered: list[RenderedCandidate] = []
+
+    def rendered_on_demand() -> Iterator[Candidate]:
+        for view in render_candidates(ctx, model, candidates):
+            rendered.append(view)
+            yield view.candidate
+
+    picked = select_views(rendered_on_demand(), ctx.config.generative, seed=ctx.seed + loop)
     seconds["render_and_select"] = time.perf_counter() - clock
 
     selected: list[tuple[Camera, CameraOrigin, RenderedCandidate]] = []

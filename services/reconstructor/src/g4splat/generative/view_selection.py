@@ -6,7 +6,7 @@ too little context; one that mostly shows what a kept view already shows is a du
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,7 +77,7 @@ def covisibility(a: Candidate, b: Candidate, rel_tol: float = 0.1) -> float:
     return float(agree.sum()) / n
 
 
-def select_views(candidates: Sequence[Candidate], config: GenerativeConfig, *, seed: int) -> list[int]:
+def select_views(candidates: Iterable[Candidate], config: GenerativeConfig, *, seed: int) -> list[int]:
     """Greedy selection of the views to inpaint.
 
     Candidates are taken in the given order (plane-aware cameras first, then the ellipse, as
@@ -87,7 +87,8 @@ def select_views(candidates: Sequence[Candidate], config: GenerativeConfig, *, s
     most max_covisibility, until views_per_loop are kept.
 
     Args:
-        candidates: rendered candidates, in priority order.
+        candidates: rendered candidates, in priority order. An iterator is read no further
+            than the last view kept, so candidates rendered on demand past it never are.
         config: min_invisible, max_invisible, max_covisibility and views_per_loop are used.
         seed: part of the stage's seeded interface; the greedy pass in the given order has no
             random step, so the result does not depend on it.
@@ -95,14 +96,14 @@ def select_views(candidates: Sequence[Candidate], config: GenerativeConfig, *, s
         Indices into `candidates` of the kept views, ascending.
     """
     del seed
-    kept: list[int] = []
+    kept: list[tuple[int, Candidate]] = []
     for i, candidate in enumerate(candidates):
-        if len(kept) >= config.views_per_loop:
-            break
         unseen = invisible_fraction(candidate)
         if unseen == 0.0 or not config.min_invisible <= unseen <= config.max_invisible:
             continue
-        if any(covisibility(candidate, candidates[k]) > config.max_covisibility for k in kept):
+        if any(covisibility(candidate, other) > config.max_covisibility for _, other in kept):
             continue
-        kept.append(i)
-    return kept
+        kept.append((i, candidate))
+        if len(kept) >= config.views_per_loop:
+            break
+    return [i for i, _ in kept]
