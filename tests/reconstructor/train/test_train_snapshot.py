@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import pytest
 import test_train_trainer as trainer_tests
 import torch
 from test_train_trainer import TORCH, initial_model
@@ -13,6 +12,7 @@ from g4splat.train.snapshot import TrainSnapshot, load_snapshot, save_snapshot
 from g4splat.train.trainer import train_surfels
 
 scene = trainer_tests.scene  # the same three views of a coloured plane
+deterministic_torch = trainer_tests.deterministic_torch
 
 # Densification (clones, splits, prunes), an opacity reset and SH steps all fall on both sides
 # of the snapshot taken at iteration 12.
@@ -20,14 +20,6 @@ CONFIG = TrainConfig(
     iterations=24, history_interval=3, densify_from=5, densify_until=20, densification_interval=5,
     densify_grad_threshold=1e-6, opacity_reset_interval=15, sh_increase_interval=8, snapshot_interval_s=1e-9,
 )  # fmt: skip
-
-
-@pytest.fixture
-def deterministic_torch():
-    before = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
-    torch.use_deterministic_algorithms(True)
-    yield
-    torch.use_deterministic_algorithms(before[0], warn_only=before[1])
 
 
 def test_resuming_from_a_snapshot_is_bit_identical_to_never_stopping(scene, deterministic_torch, tmp_path):
