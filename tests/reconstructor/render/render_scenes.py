@@ -115,16 +115,39 @@ def random_scene(
     return Scene(means, quats, scales, opacities, colors, features, bg, sh_degree, w2c, K, width, height)
 
 
-def threshold_margins(scene: Scene, config: RasterConfig, near: float = 0.01) -> dict[str, float]:
-    """Smallest relative distance of any pair to each discontinuity of the compositor."""
-    s = scene.to(torch.float64)
+def _pair_terms(scene: Scene, config: RasterConfig, near: float, dtype: torch.dtype, pairs=None):
+    """(pairs, terms) of every pair at `dtype`; `pairs` reuses another precision's enumeration."""
+    s = scene.to(dtype)
     with torch.no_grad():
         proj = project_surfels(
             s.means, s.quats, s.scales, s.opacities, s.world_to_camera, s.K, s.width, s.height,
             near=near, far=1e10, alpha_min=config.alpha_min, lowpass_radius_px=config.lowpass_radius_px,
         )  # fmt: skip
-        pairs = enumerate_pairs(proj.rects, proj.depths, s.width, s.height, torch.float64)
-        terms = evaluate_pairs(pairs, proj.means2d, proj.transforms, s.opacities, config, near)
+        if pairs is None:
+            pairs = enumerate_pairs(proj.rects, proj.depths, s.width, s.height, dtype)
+        else:
+            pairs = replace(pairs, x=pairs.x.to(dtype), y=pairs.y.to(dtype))
+        return pairs, evaluate_pairs(pairs, proj.means2d, proj.transforms, s.opacities, config, near)
+
+
+def float32_alpha_error(scene: Scene, config: RasterConfig, near: float = 0.01) -> float:
+    """Largest |raw alpha in float32 - in float64| over the scene's pairs.
+
+    Any float32 backend is off by about this much on the worst pair, whatever its care: the
+    error comes from the conditioning of the surfel (a grazing one's u, v are cross products of
+    nearly parallel rows), not from the code. Seen: 3.1e-4 at seed 203703225, where the two
+    backends' alpha differed by 2.6e-4 on one pixel while every threshold was far.
+    """
+    pairs, exact = _pair_terms(scene, config, near, torch.float64)
+    if exact.raw_alpha.numel() == 0:
+        return 0.0
+    _, single = _pair_terms(scene, config, near, torch.float32, pairs)
+    return float((single.raw_alpha.double() - exact.raw_alpha).abs().max())
+
+
+def threshold_margins(scene: Scene, config: RasterConfig, near: float = 0.01) -> dict[str, float]:
+    """Smallest relative distance of any pair to each discontinuity of the compositor."""
+    _, terms = _pair_terms(scene, config, near, torch.float64)
     if terms.hit.numel() == 0:
         return {}
 
@@ -149,10 +172,16 @@ ALPHA_MIN_MARGIN = 1e-4
 cross products of nearly parallel rows, so float32 raw alpha near 1/255 can be off by about 1e-4
 relative (seen: 8.5e-5, seed 896976342, where one backend kept a pair the other cut)."""
 
+FLOAT32_ALPHA_ERROR_MAX = 2e-5
+"""Largest float32 error of any pair's raw alpha a comparison scene may have: five times
+below the image tolerance of the parity tests (1e-4), so they measure the backends and not
+the conditioning of one surfel (`float32_alpha_error`)."""
+
 
 def clear_scene(make: Callable[[int], Scene], seed: int, margin: float = 2e-5, config: RasterConfig | None = None) -> Scene:
     """`make(seed')` for derived seeds until every threshold margin exceeds `margin` (the
-    alpha_min cut: `ALPHA_MIN_MARGIN`).
+    alpha_min cut: `ALPHA_MIN_MARGIN`) and no pair's float32 alpha is off by more than
+    `FLOAT32_ALPHA_ERROR_MAX`.
 
     2e-5 is well above the float32 differences between the backends (exp rounding, products
     against sums of logs: about 1e-6 relative) and far below any scale of the scene.
@@ -162,7 +191,8 @@ def clear_scene(make: Callable[[int], Scene], seed: int, margin: float = 2e-5, c
         scene = make(seed + 7919 * attempt)
         margins = threshold_margins(scene, config)
         needed = {name: max(margin, ALPHA_MIN_MARGIN) if name == "alpha_min" else margin for name in margins}
-        if margins and all(value > needed[name] for name, value in margins.items()):
+        clear = margins and all(value > needed[name] for name, value in margins.items())
+        if clear and float32_alpha_error(scene, config) <= FLOAT32_ALPHA_ERROR_MAX:
             return scene
     raise AssertionError(f"no scene clear of the thresholds after 200 draws from seed {seed}")
 
