@@ -10,6 +10,7 @@ import shutil
 
 import numpy as np
 import pytest
+import torch
 from g4splat_shared.enums import StageStatus
 
 from g4splat.cli import main
@@ -128,6 +129,38 @@ def test_a_resumed_job_asks_the_inpainter_nothing(first_run, tiny_room, tmp_path
     for k in (1, 2, 3):
         assert files.load_inpaint_record(copy, k).to_json() == files.load_inpaint_record(out, k).to_json()
     assert any("reused" in n for n in Manifest.load(copy).notes)
+
+
+def test_loops_rerun_from_the_planes_they_first_started_with(first_run, tiny_room, tmp_path):
+    """Each loop rewrites the published planes (its generated views join them): a loop run
+    again, as after a worker died in it, must read them as they were when it first started, so
+    that it trains on the same supervision and ends with the same surfels and planes."""
+    out, _ = first_run
+    copy = tmp_path / "out"
+    shutil.copytree(out, copy)
+    for name in (*LOOPS, "render_test", "mesh", "export", "eval"):
+        done_marker(copy, name).unlink()
+    run_g4splat(tiny_room, copy, CountingTransport())
+    for k in (1, 2, 3):
+        first, again = (torch.load(layout.loop_checkpoint(o, k), weights_only=False) for o in (out, copy))
+        assert_same_tensors(first, again, f"loop {k} surfels")
+    planes = sorted(p.relative_to(out) for p in (out / layout.PLANES_DIR).rglob("*") if p.is_file())
+    assert planes == sorted(p.relative_to(copy) for p in (copy / layout.PLANES_DIR).rglob("*") if p.is_file())
+    changed = [str(p) for p in planes if (out / p).read_bytes() != (copy / p).read_bytes()]
+    assert not changed, f"planes files differ after the rerun: {changed[:5]}"
+
+
+def assert_same_tensors(a, b, where: str) -> None:
+    if isinstance(a, torch.Tensor):
+        assert isinstance(b, torch.Tensor) and torch.equal(a, b), where
+    elif isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), where
+        for key in a:
+            assert_same_tensors(a[key], b[key], f"{where}.{key}")
+    elif isinstance(a, list | tuple):
+        assert isinstance(b, list | tuple) and len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            assert_same_tensors(x, y, f"{where}[{i}]")
 
 
 def test_report_shows_every_loop_with_its_thumbnails(first_run):

@@ -1,6 +1,7 @@
 """Stage `loop{k}`: one round of G4Splat's generative loop (Ni et al., Sec. 3.3).
 
-Each phase has its module; this one runs them in order:
+Each phase has its module; this one runs them in order (after `planes_before`, which keeps
+the published planes as the loop first found them, or puts them back when the loop runs again):
 
 1. `reference_views`: the training views' depth (plane-aware when the planes stage ran, else
    the charts', else the surfels' rendered median depth) for the visibility grid.
@@ -28,6 +29,7 @@ from g4splat.generative.generated_views import earlier_generated_views, new_gene
 from g4splat.generative.inpaint_request import inpaint_loop
 from g4splat.generative.loop_outcome import LoopOutcome, publish_loop
 from g4splat.generative.loop_training import surfels_before, train_loop
+from g4splat.generative.planes_before import keep_or_restore_planes
 from g4splat.generative.reference_views import reference_views
 from g4splat.generative.refine_views import PlaneSupervision, consistent_views, plane_supervision
 from g4splat.job.context import JobContext
@@ -49,6 +51,8 @@ class GenerativeLoopStage:
         g = ctx.config.generative
         seconds: dict[str, float] = {}
         start = time.perf_counter()
+        if keep_or_restore_planes(ctx.out_dir, k):
+            ctx.note(f"loop {k}: run again from the planes it first started with")
         model, _ = load_checkpoint(surfels_before(ctx.out_dir, k))
         references = reference_views(ctx, model)
         counts = ", ".join(f"{kind} for {n}" for kind, n in references.source_counts().items())

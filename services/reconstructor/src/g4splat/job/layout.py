@@ -20,7 +20,8 @@ job folder (`OUT`) unless a function takes `out_dir`.
                                      global_planes.json (membership)
         train/surfels.pt             the trained surfels; train/history.json
         loop{k}/                     one generative loop (see `g4splat.generative.files`):
-                                     inpaint.json, views/, loop.json, surfels.pt
+                                     inpaint.json, views/, loop.json, surfels.pt,
+                                     planes_before/ (work/planes as the loop found it)
 """
 
 from __future__ import annotations
@@ -88,6 +89,11 @@ def loop_dir(out_dir: Path, loop: int) -> Path:
 def loop_snapshot(out_dir: Path, loop: int) -> Path:
     """Loop `loop`'s training state while it trains (g4splat.train.snapshot)."""
     return loop_dir(out_dir, loop) / "snapshot.pt"
+
+
+def loop_planes_before(out_dir: Path, loop: int) -> Path:
+    """`work/planes/` as loop `loop` first found it (g4splat.generative.planes_before)."""
+    return loop_dir(out_dir, loop) / "planes_before"
 
 
 def loop_checkpoint(out_dir: Path, loop: int) -> Path:
