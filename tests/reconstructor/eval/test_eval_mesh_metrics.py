@@ -85,6 +85,32 @@ def test_tilted_plane_normal_consistency_is_cos_of_tilt(protocol, degrees):
     assert result.normals.normal_consistency == pytest.approx(expected, abs=1e-6)
 
 
+def test_near_normals_score_the_shape_where_the_surface_is_right():
+    ticks = np.linspace(0.0, 1.0, 30)
+    xs, ys = np.meshgrid(ticks, ticks)
+    wall = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
+    up = np.tile([0.0, 0.0, 1.0], (len(wall), 1))
+    tilt = math.radians(60.0)
+    crumpled = np.tile([0.0, math.sin(tilt), math.cos(tilt)], (len(wall), 1))
+    # The right wall, crumpled (its normals 60 degrees off), plus a flat piece 1 m away.
+    pred = np.concatenate([wall + [0.0, 0.0, 0.01], wall + [0.0, 0.0, 1.0]])
+    pred_normals = np.concatenate([crumpled, up])
+    result = normal_metrics(pred, pred_normals, wall, up, threshold_m=0.05)
+    assert result.normal_accuracy == pytest.approx(0.5 * (0.5 + 1.0))
+    assert result.normal_accuracy_near == pytest.approx(0.5), "only the points near the wall count"
+    assert result.normal_completeness_near == pytest.approx(0.5)
+    assert normal_metrics(pred, pred_normals, wall, up).normal_accuracy_near is None
+
+
+@pytest.mark.parametrize("protocol", PROTOCOLS)
+def test_near_normals_are_absent_when_no_point_is_near(protocol):
+    plane = grid_plane()
+    far = evaluate_mesh_pair(plane, moved(plane, shift=(0, 0, 0.10)), protocol, SMALL, seed=1)
+    assert far.normals.normal_accuracy_near is None and far.normals.normal_completeness_near is None
+    tilted = evaluate_mesh_pair(moved(plane, rotation_x(math.radians(45.0))), plane, protocol, SMALL, seed=0)
+    assert tilted.normals.normal_accuracy_near == pytest.approx(math.cos(math.radians(45.0)), abs=1e-6)
+
+
 def test_normals_ignore_orientation():
     rng = np.random.default_rng(0)
     points = rng.uniform(-1, 1, (500, 3))

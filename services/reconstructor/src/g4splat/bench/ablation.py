@@ -51,6 +51,8 @@ TABLE_COLUMNS = (
     ("CD cm", "samples.chamfer_cm", 2),
     ("F-score", "samples.fscore_pct", 1),
     ("NC", "samples.normal_consistency", 3),
+    # Normal accuracy of the mesh where it is within the F-score threshold: its shape, not its extent.
+    ("NC near", "samples.normal_accuracy_near", 3),
     ("PSNR", "psnr_db", 2),
     ("SSIM", "ssim", 3),
     ("AbsRel", "depth_abs_rel", 3),

@@ -21,7 +21,9 @@ from g4splat.bench._output import emit
 from g4splat.core.errors import UserError
 
 DEFAULT_SCENES = "living:1,office:2,bedroom:3"
-MESH_KEYS = ("chamfer_cm", "accuracy_cm", "completeness_cm", "fscore_pct", "normal_consistency")
+MESH_KEYS = (
+    "chamfer_cm", "accuracy_cm", "completeness_cm", "fscore_pct", "normal_consistency", "normal_accuracy_near",
+)  # fmt: skip
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

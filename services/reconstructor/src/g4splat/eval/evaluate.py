@@ -122,6 +122,8 @@ def _mesh_json(evaluation: MeshEvaluation) -> dict[str, Any]:
         "normal_accuracy": normals["normal_accuracy"],
         "normal_completeness": normals["normal_completeness"],
         "normal_consistency": normals["normal_consistency"],
+        "normal_accuracy_near": normals["normal_accuracy_near"],
+        "normal_completeness_near": normals["normal_completeness_near"],
         "normal_pred_points": normals["pred_points"],
         "normal_gt_points": normals["gt_points"],
         "downsample_voxel_cm": evaluation.downsample_voxel_cm,

@@ -12,6 +12,11 @@ tables follow, and of Occupancy Networks for normals):
   nearest ground-truth point; Normal completeness = the same from ground truth to prediction;
   Normal consistency = their mean. The absolute value makes the metric blind to orientation,
   since reconstructed meshes are not consistently oriented.
+- Ours, beside them: normal accuracy (completeness) *near* = the same mean over the points
+  whose nearest neighbour is within the F-score threshold. Every point the other surface does
+  not reach scores an unrelated normal in the means above, so they mix where the surface is
+  with how it is shaped; the near ones say whether the surface is flat where it is right (a
+  crumpled wall in the right place scores low here, a misplaced flat one is left out).
 
 Distances are reported in cm, precision / recall / F-score in percent; inputs are in metres.
 """
@@ -72,6 +77,8 @@ class NormalMetrics:
         normal_completeness: mean |cos| from gt to its nearest predicted point.
         normal_consistency: mean of the two.
         pred_points, gt_points: how many oriented points each side had.
+        normal_accuracy_near, normal_completeness_near: the same means over the points within
+            the threshold of the other surface; None without a threshold or without such points.
     """
 
     normal_accuracy: float
@@ -79,6 +86,8 @@ class NormalMetrics:
     normal_consistency: float
     pred_points: int
     gt_points: int
+    normal_accuracy_near: float | None = None
+    normal_completeness_near: float | None = None
 
 
 def _as_points(points: np.ndarray, name: str) -> np.ndarray:
@@ -186,6 +195,7 @@ def normal_metrics(
     pred_normals: np.ndarray,
     gt_points: np.ndarray,
     gt_normals: np.ndarray,
+    threshold_m: float | None = None,
 ) -> NormalMetrics:
     """Normal accuracy, completeness and consistency between two oriented point sets.
 
@@ -194,6 +204,8 @@ def normal_metrics(
         pred_normals: [N, 3] their normals (any length but zero, any orientation).
         gt_points: [M, 3] ground-truth surface points.
         gt_normals: [M, 3] their normals.
+        threshold_m: distance that makes a point "near" the other surface (the F-score's);
+            None leaves the near metrics out.
     Returns:
         NormalMetrics, each value in [0, 1].
     """
@@ -202,6 +214,7 @@ def normal_metrics(
         gt_normals,
         nearest_neighbours(pred_points, gt_points),
         nearest_neighbours(gt_points, pred_points),
+        threshold_m,
     )
 
 
@@ -210,6 +223,7 @@ def normal_metrics_from_neighbours(
     gt_normals: np.ndarray,
     pred_to_gt: NearestNeighbours,
     gt_to_pred: NearestNeighbours,
+    threshold_m: float | None = None,
 ) -> NormalMetrics:
     """`normal_metrics` from neighbours already found: [N, 3] and [M, 3] normals, the
     neighbours of the N predicted and of the M ground-truth points."""
@@ -219,12 +233,24 @@ def normal_metrics_from_neighbours(
         raise ValueError("pred_to_gt indexes past the ground-truth normals")
     if len(gt_to_pred.index) and gt_to_pred.index.max() >= len(pred_normals):
         raise ValueError("gt_to_pred indexes past the predicted normals")
-    accuracy = float(np.abs((pred_normals * gt_normals[pred_to_gt.index]).sum(axis=1)).mean())
-    completeness = float(np.abs((gt_normals * pred_normals[gt_to_pred.index]).sum(axis=1)).mean())
+    if threshold_m is not None and threshold_m <= 0:
+        raise ValueError(f"threshold_m must be positive, got {threshold_m}")
+    to_gt = np.abs((pred_normals * gt_normals[pred_to_gt.index]).sum(axis=1))
+    to_pred = np.abs((gt_normals * pred_normals[gt_to_pred.index]).sum(axis=1))
+    accuracy, completeness = float(to_gt.mean()), float(to_pred.mean())
     return NormalMetrics(
         normal_accuracy=accuracy,
         normal_completeness=completeness,
         normal_consistency=0.5 * (accuracy + completeness),
         pred_points=len(pred_normals),
         gt_points=len(gt_normals),
+        normal_accuracy_near=_mean_near(to_gt, pred_to_gt.distance, threshold_m),
+        normal_completeness_near=_mean_near(to_pred, gt_to_pred.distance, threshold_m),
     )
+
+
+def _mean_near(cosines: np.ndarray, distances: np.ndarray, threshold_m: float | None) -> float | None:
+    if threshold_m is None:
+        return None
+    near = distances < threshold_m
+    return float(cosines[near].mean()) if near.any() else None

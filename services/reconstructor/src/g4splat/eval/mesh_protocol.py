@@ -70,8 +70,9 @@ def evaluate_mesh_pair(
         pred_samples = sample_surface(pred, config.normal_samples, seed)
         gt_samples = sample_surface(gt, config.normal_samples, seed)
         normals = normal_metrics(
-            pred_samples.points, pred_samples.normals, gt_samples.points, gt_samples.normals
-        )
+            pred_samples.points, pred_samples.normals, gt_samples.points, gt_samples.normals,
+            config.fscore_threshold_m,
+        )  # fmt: skip
         return MeshEvaluation(
             protocol=protocol,
             distances=distances,
@@ -92,7 +93,7 @@ def evaluate_mesh_pair(
                 pred_to_gt, gt_to_pred, config.fscore_threshold_m
             ),
             normals=normal_metrics_from_neighbours(
-                pred_samples.normals, gt_samples.normals, pred_to_gt, gt_to_pred
+                pred_samples.normals, gt_samples.normals, pred_to_gt, gt_to_pred, config.fscore_threshold_m
             ),
             downsample_voxel_cm=None,
             samples_per_mesh=config.samples,

@@ -14,6 +14,8 @@ _MESH_ROWS = (
     ("normal_accuracy", "Normal accuracy", 4),
     ("normal_completeness", "Normal completeness", 4),
     ("normal_consistency", "Normal consistency", 4),
+    ("normal_accuracy_near", "Normal accuracy near (< F thr.)", 4),
+    ("normal_completeness_near", "Normal completeness near", 4),
 )
 _RENDER_ROWS = (("psnr_db", "PSNR (dB)", 3), ("ssim", "SSIM", 4), ("lpips_vgg", "LPIPS-VGG", 4))
 _DEPTH_ROWS = (
