@@ -175,3 +175,29 @@ def test_both_is_not_a_single_protocol():
 def test_empty_points_are_rejected():
     with pytest.raises(ValueError, match="empty"):
         distance_metrics(np.zeros((0, 3)), np.zeros((4, 3)))
+
+
+def joined(*meshes: SurfaceMesh) -> SurfaceMesh:
+    vertices, triangles, offset = [], [], 0
+    for mesh in meshes:
+        vertices.append(mesh.vertices)
+        triangles.append(mesh.triangles + offset)
+        offset += len(mesh.vertices)
+    return SurfaceMesh(np.concatenate(vertices), np.concatenate(triangles))
+
+
+def test_area_outside_the_room_is_the_share_beyond_the_true_bounding_box():
+    floor = moved(grid_plane(1.0, 20), shift=(0.0, 0.0, 0.0))
+    ceiling = moved(grid_plane(1.0, 20), shift=(0.0, 0.0, 1.0))
+    room = joined(floor, ceiling)
+    # A quarter-area square 30 cm above the ceiling (a surface fused behind it), and one 3 cm
+    # above it (within the 5 cm margin).
+    behind = moved(grid_plane(0.5, 10), shift=(0.0, 0.0, 1.3))
+    close = moved(grid_plane(0.5, 10), shift=(0.0, 0.0, 1.03))
+    pred = joined(floor, ceiling, behind, close)
+    result = evaluate_mesh_pair(pred, room, MeshProtocol.SAMPLES, SMALL, seed=0)
+    assert result.area_outside_room_pct == pytest.approx(100.0 * 0.25 / 2.5)
+    inside = evaluate_mesh_pair(room, room, MeshProtocol.REFERENCE, SMALL, seed=0)
+    assert inside.area_outside_room_pct == 0.0
+    strict = evaluate_mesh_pair(pred, room, MeshProtocol.SAMPLES, EvalConfig(samples=20_000, room_margin_m=0.0), seed=0)
+    assert strict.area_outside_room_pct == pytest.approx(100.0 * 0.5 / 2.5)

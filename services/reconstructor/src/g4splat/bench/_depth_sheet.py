@@ -27,6 +27,7 @@ SOURCE_COLOURS = {
     DepthSource.INITIAL: (245, 150, 40),
     DepthSource.FILLED: (80, 80, 80),
     DepthSource.LAYOUT: (60, 200, 90),
+    DepthSource.NEAR_MEASURED: (140, 210, 230),
 }
 _UNKNOWN = (0, 0, 0)
 

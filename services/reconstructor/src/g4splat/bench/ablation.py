@@ -53,6 +53,8 @@ TABLE_COLUMNS = (
     ("NC", "samples.normal_consistency", 3),
     # Normal accuracy of the mesh where it is within the F-score threshold: its shape, not its extent.
     ("NC near", "samples.normal_accuracy_near", 3),
+    # Mesh area beyond the room's walls (floaters, surfaces fused behind a wall).
+    ("out %", "samples.area_outside_room_pct", 1),
     ("PSNR", "psnr_db", 2),
     ("SSIM", "ssim", 3),
     ("AbsRel", "depth_abs_rel", 3),

@@ -84,7 +84,7 @@ def nearest_at_size(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return nearest_resample(values, shape[1], shape[0])
 
 
-SUPERVISING_SOURCES = ("PLANE", "CHART", "INITIAL", "LAYOUT")
+SUPERVISING_SOURCES = ("PLANE", "CHART", "INITIAL", "LAYOUT", "NEAR_MEASURED")
 
 
 def _within(depth: np.ndarray | None, mask: np.ndarray) -> np.ndarray | None:

@@ -23,6 +23,7 @@ from g4splat.core.errors import UserError
 DEFAULT_SCENES = "living:1,office:2,bedroom:3"
 MESH_KEYS = (
     "chamfer_cm", "accuracy_cm", "completeness_cm", "fscore_pct", "normal_consistency", "normal_accuracy_near",
+    "area_outside_room_pct",
 )  # fmt: skip
 
 

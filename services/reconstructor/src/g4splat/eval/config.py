@@ -54,6 +54,12 @@ class EvalConfig(BaseModel):
         description="Distance under which a point counts as matched for precision / recall / "
         "F-score, in metres (G4Splat, MonoSDF: 5 cm).",
     )
+    room_margin_m: float = Field(
+        0.05,
+        ge=0,
+        description="Ours: mesh area farther than this outside the ground truth's bounding box counts "
+        "as outside the room, in metres (the F-score threshold).",
+    )
     downsample_voxel_m: float = Field(
         0.02,
         gt=0,

@@ -129,6 +129,7 @@ def _mesh_json(evaluation: MeshEvaluation) -> dict[str, Any]:
         "downsample_voxel_cm": evaluation.downsample_voxel_cm,
         "samples_per_mesh": evaluation.samples_per_mesh,
         "seed": evaluation.seed,
+        "area_outside_room_pct": evaluation.area_outside_room_pct,
     }
 
 

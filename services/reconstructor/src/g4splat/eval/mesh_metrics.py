@@ -17,6 +17,9 @@ tables follow, and of Occupancy Networks for normals):
   not reach scores an unrelated normal in the means above, so they mix where the surface is
   with how it is shaped; the near ones say whether the surface is flat where it is right (a
   crumpled wall in the right place scores low here, a misplaced flat one is left out).
+- Ours too: area outside the room = the share of the predicted mesh's area whose triangles'
+  centroids lie outside the ground truth's axis-aligned bounding box grown by a margin
+  (floaters and surfaces fused behind the walls, which Chamfer averages away).
 
 Distances are reported in cm, precision / recall / F-score in percent; inputs are in metres.
 """
@@ -254,3 +257,20 @@ def _mean_near(cosines: np.ndarray, distances: np.ndarray, threshold_m: float | 
         return None
     near = distances < threshold_m
     return float(cosines[near].mean()) if near.any() else None
+
+
+def area_outside_box(vertices: np.ndarray, triangles: np.ndarray, lo: np.ndarray, hi: np.ndarray, margin: float) -> float:
+    """Percent of the mesh's area whose triangle centroids lie outside [lo - margin, hi + margin].
+
+    Args:
+        vertices: [V, 3]; triangles: [T, 3] int vertex indices; lo, hi: [3] box corners.
+        margin: how far beyond the box a centroid still counts as inside, same unit.
+    Returns:
+        percent in [0, 100]; 0 for a mesh without area.
+    """
+    corners = np.asarray(vertices, dtype=np.float64)[np.asarray(triangles)]
+    areas = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+    centroids = corners.mean(axis=1)
+    outside = np.any((centroids < np.asarray(lo) - margin) | (centroids > np.asarray(hi) + margin), axis=1)
+    total = float(areas.sum())
+    return 100.0 * float(areas[outside].sum()) / total if total > 0 else 0.0

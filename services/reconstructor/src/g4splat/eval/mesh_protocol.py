@@ -8,6 +8,7 @@ from g4splat.eval.config import EvalConfig, MeshProtocol
 from g4splat.eval.mesh_metrics import (
     DistanceMetrics,
     NormalMetrics,
+    area_outside_box,
     distance_metrics,
     distance_metrics_from_neighbours,
     nearest_neighbours,
@@ -30,6 +31,9 @@ class MeshEvaluation:
         downsample_voxel_cm: vertex downsample voxel (REFERENCE), None for SAMPLES.
         samples_per_mesh: area-uniform samples per mesh (for normals only under REFERENCE).
         seed: seed of the samples; both meshes are sampled with it.
+        area_outside_room_pct: share of the predicted mesh's area outside the ground truth's
+            bounding box grown by `room_margin_m` (`area_outside_box`); the same under both
+            protocols.
     """
 
     protocol: MeshProtocol
@@ -38,6 +42,7 @@ class MeshEvaluation:
     downsample_voxel_cm: float | None
     samples_per_mesh: int
     seed: int
+    area_outside_room_pct: float
 
 
 def evaluate_mesh_pair(
@@ -61,6 +66,9 @@ def evaluate_mesh_pair(
         config: thresholds and sample counts.
         seed: sampling seed.
     """
+    outside = area_outside_box(
+        pred.vertices, pred.triangles, gt.vertices.min(axis=0), gt.vertices.max(axis=0), config.room_margin_m
+    )
     if protocol is MeshProtocol.REFERENCE:
         distances = distance_metrics(
             voxel_downsample(pred.vertices, config.downsample_voxel_m),
@@ -80,6 +88,7 @@ def evaluate_mesh_pair(
             downsample_voxel_cm=config.downsample_voxel_m * _M_TO_CM,
             samples_per_mesh=config.normal_samples,
             seed=seed,
+            area_outside_room_pct=outside,
         )
     if protocol is MeshProtocol.SAMPLES:
         pred_samples = sample_surface(pred, config.samples, seed)
@@ -98,5 +107,6 @@ def evaluate_mesh_pair(
             downsample_voxel_cm=None,
             samples_per_mesh=config.samples,
             seed=seed,
+            area_outside_room_pct=outside,
         )
     raise ValueError(f"evaluate one protocol at a time, got {protocol.value!r}")

@@ -16,6 +16,7 @@ _MESH_ROWS = (
     ("normal_consistency", "Normal consistency", 4),
     ("normal_accuracy_near", "Normal accuracy near (< F thr.)", 4),
     ("normal_completeness_near", "Normal completeness near", 4),
+    ("area_outside_room_pct", "Area outside the room (%)", 2),
 )
 _RENDER_ROWS = (("psnr_db", "PSNR (dB)", 3), ("ssim", "SSIM", 4), ("lpips_vgg", "LPIPS-VGG", 4))
 _DEPTH_ROWS = (

@@ -258,6 +258,29 @@ class PlaneDepthConfig(BaseModel):
     min_alignment_pixels: int = Field(
         100, ge=2, description="Fewer plane pixels than this: the initial depth is aligned on chart pixels."
     )
+    # Not in the paper (its monocular depth leaves no holes); ours, measured on the living room.
+    near_measured_distance: float = Field(
+        0.025,
+        ge=0.0,
+        description="FILLED pixels within this fraction of the image's longer side of a measured "
+        "pixel of their own fine superpixel supervise (NEAR_MEASURED); 0 turns it off. Living room, "
+        "views stereo left 72-80 % bare: supervised share +5 to +23 points at 2-7 % mean AbsRel.",
+    )
+    near_measured_min_share: float = Field(
+        0.3,
+        ge=0.0,
+        le=1.0,
+        description="... when the superpixel is measured on at least this share of its pixels (at 0.05 "
+        "a mostly bare superpixel spanning the dresser and the wall behind it, view 0070, took 44 % "
+        "off depth) ...",
+    )
+    near_measured_min_pixels: int = Field(50, ge=1, description="... and on at least this many.")
+    near_measured_superpixel_scale: float = Field(
+        150.0,
+        gt=0.0,
+        description="Felzenszwalb's k of those superpixels (colour only): the layout's scale, finer than "
+        "the plane masks' whole walls.",
+    )
 
 
 class PlanesConfig(BaseModel):

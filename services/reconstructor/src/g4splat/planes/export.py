@@ -230,7 +230,7 @@ def layout_picture(image: np.ndarray, labels: np.ndarray, depth: np.ndarray, sou
     coloured = colormaps["turbo"](scaled)[..., :3] * 255
     coloured[~known] = 0
     used = np.zeros(image.shape)
-    used[np.isin(source, [DepthSource.PLANE, DepthSource.CHART, DepthSource.INITIAL])] = 150
+    used[np.isin(source, [DepthSource.PLANE, DepthSource.CHART, DepthSource.INITIAL, DepthSource.NEAR_MEASURED])] = 150
     used[source == DepthSource.LAYOUT] = (60, 200, 90)
     gap = np.full((image.shape[0], 4, 3), 255.0)
     return np.concatenate([tint, gap, coloured, gap, used], axis=1).astype(np.uint8)

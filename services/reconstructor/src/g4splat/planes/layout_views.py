@@ -28,6 +28,7 @@ from g4splat.layout.view_layout import ViewLayout, ViewOrientation, view_layout,
 from g4splat.planes.config import PlanesConfig
 from g4splat.planes.plane_depth import DepthSource, PlaneAwareDepth
 from g4splat.planes.scene_planes import PlaneView, ScenePlanes
+from g4splat.planes.segmentation import colour_regions
 
 HORIZONTAL_COSINE = np.cos(np.radians(10.0))
 """Global planes whose normal is within 10 degrees of up are floors, ceilings or table tops."""
@@ -192,13 +193,7 @@ def snap_planes(planes: ScenePlanes, up: np.ndarray) -> tuple[SnapPlane, ...]:
 def view_regions(view: PlaneView, config: PlanesConfig) -> np.ndarray:
     """[H, W] superpixel ids of a view (every pixel in one): the planes' superpixel segmenter on
     colour alone, at the layout's finer scale."""
-    from g4splat.planes.segmentation import SuperpixelSegmenter
-
-    superpixel = config.superpixel.model_copy(
-        update={"scale": config.layout.superpixel_scale, "colour_weight": 1.0, "normal_weight": 0.0}
-    )
-    masks = SuperpixelSegmenter(superpixel).segment(view.image, view.normals)
-    return np.argmax(masks, axis=0)
+    return colour_regions(view.image, config.superpixel, config.layout.superpixel_scale)
 
 
 def checked_regions(
@@ -233,7 +228,9 @@ def with_layout(
     is confident: `min_confidence` on superpixels the view's measured and plane depth confirm,
     `min_unchecked_confidence` on those it cannot check; never on those it refutes."""
     ld = layout.depth
-    better = np.isin(depth.source, [DepthSource.PLANE, DepthSource.CHART, DepthSource.INITIAL])
+    better = np.isin(
+        depth.source, [DepthSource.PLANE, DepthSource.CHART, DepthSource.INITIAL, DepthSource.NEAR_MEASURED]
+    )
     reference = np.where(better, depth.depth, np.nan)
     confirmed, refuted = checked_regions(ld.depth, reference, regions, config.max_disagreement)
     needed = np.where(confirmed, config.min_confidence, config.min_unchecked_confidence)

@@ -32,6 +32,9 @@ class DepthSource(IntEnum):
     """Chart depth where the chart was interpolated, not measured: not supervision."""
     LAYOUT = 5
     """Single-view room structure (`g4splat.layout`) where nothing measured or plane-fitted is."""
+    NEAR_MEASURED = 6
+    """FILLED chart depth close to measured depth on the same surface (`planes.near_measured`):
+    supervises."""
 
 
 @dataclass(frozen=True)

@@ -16,10 +16,11 @@ from g4splat_shared.camera import Camera
 from g4splat.planes.association import view_local_planes
 from g4splat.planes.config import PlanesConfig
 from g4splat.planes.global_planes import GlobalPlane, GlobalPlanes, PlaneRef, SavedMembership, merge_planes
-from g4splat.planes.plane_depth import PlaneAwareDepth, plane_aware_depth
+from g4splat.planes.near_measured import with_near_measured
+from g4splat.planes.plane_depth import DepthSource, PlaneAwareDepth, plane_aware_depth
 from g4splat.planes.plane_masks import PlaneMasks, plane_masks
 from g4splat.planes.ransac_fit import Plane, ransac_plane
-from g4splat.planes.segmentation import Segmenter
+from g4splat.planes.segmentation import Segmenter, colour_regions
 
 
 @dataclass(frozen=True)
@@ -269,9 +270,10 @@ def fit_scene_planes(
 
 
 def view_plane_depth(view: PlaneView, masks: PlaneMasks, planes: ScenePlanes, config: PlanesConfig) -> PlaneAwareDepth:
-    """The plane-aware depth and normals of one view (see `plane_aware_depth`)."""
+    """The plane-aware depth and normals of one view (see `plane_aware_depth`), its FILLED
+    pixels near measured ones on the same surface relabelled (`planes.near_measured`)."""
     c = config.depth
-    return plane_aware_depth(
+    depth = plane_aware_depth(
         labels=masks.labels,
         local_planes=planes.view_planes(view.name),
         K=view.camera.K,
@@ -285,4 +287,14 @@ def view_plane_depth(view: PlaneView, masks: PlaneMasks, planes: ScenePlanes, co
         max_depth_ratio=c.max_depth_ratio,
         min_alignment_pixels=c.min_alignment_pixels,
         observed=view.observed,
+    )
+    if c.near_measured_distance <= 0 or not (depth.source == DepthSource.FILLED).any():
+        return depth
+    regions = colour_regions(view.image, config.superpixel, c.near_measured_superpixel_scale)
+    return with_near_measured(
+        depth,
+        regions,
+        max_distance=c.near_measured_distance * max(depth.source.shape),
+        min_share=c.near_measured_min_share,
+        min_pixels=c.near_measured_min_pixels,
     )

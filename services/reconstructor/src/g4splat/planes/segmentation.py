@@ -70,6 +70,14 @@ class SuperpixelSegmenter:
         return labels[None] == np.arange(int(labels.max()) + 1)[:, None, None]
 
 
+def colour_regions(image: np.ndarray, superpixel: SuperpixelConfig, scale: float) -> np.ndarray:
+    """[H, W] int superpixel ids of an image [H, W, 3] uint8 (every pixel in one): the superpixel
+    segmenter on colour alone at Felzenszwalb scale `scale`."""
+    fine = superpixel.model_copy(update={"scale": scale, "colour_weight": 1.0, "normal_weight": 0.0})
+    masks = SuperpixelSegmenter(fine).segment(image, np.zeros(image.shape, dtype=np.float32))
+    return np.argmax(masks, axis=0)
+
+
 def point_grid(points_per_side: int, width: int, height: int) -> np.ndarray:
     """[P, 2] pixel (x, y) prompts at the centres of a points_per_side^2 grid (SAM's layout)."""
     offsets = (np.arange(points_per_side) + 0.5) / points_per_side
