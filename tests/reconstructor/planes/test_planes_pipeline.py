@@ -68,3 +68,21 @@ def test_plane_aware_depth_is_published_for_training(pm_run):
         assert np.all(view.curvature[on_plane] == 0)
         some_plane |= bool(on_plane.any())
     assert some_plane
+
+
+def test_the_room_heights_are_published_and_the_mesh_stage_reads_them(pm_run, tiny_room):
+    from g4splat.planes.room_file import load_room
+
+    room = load_room(pm_run)
+    assert room is not None and room.unit_scale == 1.0
+    np.testing.assert_allclose(room.up, [0.0, 0.0, 1.0], atol=0.05)
+    manifest = Manifest.load(pm_run)
+    planes = next(s.summary for s in manifest.stages if s.name == "planes")
+    assert planes["room"] == {"floor": room.floor, "ceiling": room.ceiling, "floor_from": room.floor_from}
+    mesh = next(s.summary for s in manifest.stages if s.name == "mesh")
+    if room.floor_measured:
+        crop = mesh["floor_crop"]
+        assert crop["floor"] == room.floor and crop["height"] < room.floor
+        assert 0.0 <= crop["removed_area_pct"] < 100.0
+    else:
+        assert mesh["floor_crop"] is None, "an assumed floor crops nothing"

@@ -44,6 +44,14 @@ def keep_large_components(
     return _select_triangles(mesh, keep[labels])
 
 
+def crop_below(mesh: TriangleMesh, up: np.ndarray, height: float) -> TriangleMesh:
+    """`mesh` without the triangles whose centroid lies below `height` along `up` [3] (unit)."""
+    if mesh.is_empty():
+        return mesh
+    centroids = mesh.vertices[mesh.triangles].mean(axis=1)
+    return _select_triangles(mesh, centroids @ np.asarray(up, dtype=np.float64) >= height)
+
+
 def _select_triangles(mesh: TriangleMesh, triangle_mask: np.ndarray) -> TriangleMesh:
     triangles = mesh.triangles[triangle_mask]
     used = np.unique(triangles)

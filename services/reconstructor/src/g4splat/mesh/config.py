@@ -120,4 +120,13 @@ class MeshConfig(BaseModel):
         le=1,
         description="Drop components smaller than this fraction of the largest one (ours, not 2DGS).",
     )
+    # Ours: on the living room (cpu preset) 12.6 % of the mesh's area lay a median 47 cm under the
+    # floor (a view whose floor nothing supervised rendered it too far).
+    floor_crop_margin_m: float | None = Field(
+        0.15,
+        ge=0,
+        description="Triangles whose centroid lies more than this many metres under the measured floor "
+        "(work/planes/room.json: a global floor plane or measured floor pixels) are removed; None "
+        "keeps them. Beyond the floor estimate's own error (6.7 cm on the living room).",
+    )
     preview_width: int = Field(640, ge=16, description="Width of renders/mesh_preview.png in pixels.")

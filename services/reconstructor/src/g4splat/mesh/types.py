@@ -50,6 +50,11 @@ class TriangleMesh:
     def is_empty(self) -> bool:
         return self.num_triangles == 0
 
+    def area(self) -> float:
+        """Total triangle area (square scene units)."""
+        corners = self.vertices[self.triangles]
+        return float(0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1).sum())
+
 
 def to_open3d(mesh: TriangleMesh) -> o3d.geometry.TriangleMesh:
     import open3d as o3d

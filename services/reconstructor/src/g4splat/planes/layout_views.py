@@ -27,6 +27,7 @@ from g4splat.layout.segments import Segments
 from g4splat.layout.view_layout import ViewLayout, ViewOrientation, view_layout, view_orientation, view_segments
 from g4splat.planes.config import PlanesConfig
 from g4splat.planes.plane_depth import DepthSource, PlaneAwareDepth
+from g4splat.planes.room_file import RoomHeightsFile
 from g4splat.planes.scene_planes import PlaneView, ScenePlanes
 from g4splat.planes.segmentation import colour_regions
 
@@ -350,6 +351,25 @@ def scene_layout(
         share = measured_share(view)
         reasons[name] = f"measured depth on {100 * share:.0f} % of its pixels (< {100 * layout_config.max_measured_share:.0f} %)"
     return SceneLayout(frame, heights, heights_from, layouts, regions, reasons)
+
+
+def room_heights_file(
+    out_dir: Path,
+    layout: SceneLayout | None,
+    views: Sequence[PlaneView],
+    planes: ScenePlanes,
+    config: PlanesConfig,
+    unit_scale: float,
+) -> RoomHeightsFile:
+    """The room's floor and ceiling: the layout's, or, when no view needed a layout, those the
+    global planes give along the poses stage's up direction."""
+    if layout is not None:
+        heights, source, up = layout.heights, layout.heights_from, layout.frame.up
+    else:
+        up = scene_up(out_dir, views)
+        centres = np.array([v.camera.center for v in views])
+        heights, source = room_heights(planes, centres, up, config.layout, unit_scale)
+    return RoomHeightsFile(np.asarray(up, dtype=np.float64), heights.floor, heights.ceiling, source, unit_scale)
 
 
 def layout_note(layout: SceneLayout) -> str:

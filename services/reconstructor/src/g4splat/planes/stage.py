@@ -17,9 +17,10 @@ from g4splat.job.context import JobContext
 from g4splat.planes import export
 from g4splat.planes.config import PlanesConfig
 from g4splat.planes.files import PLANES_DIR, ViewLayoutMaps, membership_path, save_index, save_layout
-from g4splat.planes.layout_views import layout_note, layout_summary, scene_layout
+from g4splat.planes.layout_views import layout_note, layout_summary, room_heights_file, scene_layout
 from g4splat.planes.plane_depth import DepthSource
 from g4splat.planes.publish import load_plane_views, publish_plane_depth, scene_unit_scale, write_exports
+from g4splat.planes.room_file import save_room
 from g4splat.planes.scene_planes import detect_planes, fit_scene_planes, view_plane_depth
 from g4splat.planes.segmentation import make_segmenter
 
@@ -56,6 +57,8 @@ class PlanesStage:
         )
         if layout is not None:
             ctx.note(layout_note(layout))
+        room = room_heights_file(ctx.out_dir, layout, views, planes, config, unit_scale)
+        save_room(ctx.out_dir, room)
         ctx.report(0.9, "plane-aware depth")
         depths, _, entries = publish_plane_depth(
             ctx.out_dir, views, masks, planes, config, chart_curvature, layout=layout, base=base
@@ -83,5 +86,6 @@ class PlanesStage:
                 float(np.mean([(d.source == DepthSource.PLANE).mean() for d in depths.values()])), 4
             ),
             "layout": None if layout is None else layout_summary(layout),
+            "room": {"floor": room.floor, "ceiling": room.ceiling, "floor_from": room.floor_from},
             "views": entries,
         }
