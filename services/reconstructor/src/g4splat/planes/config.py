@@ -258,21 +258,23 @@ class PlaneDepthConfig(BaseModel):
     min_alignment_pixels: int = Field(
         100, ge=2, description="Fewer plane pixels than this: the initial depth is aligned on chart pixels."
     )
-    # Not in the paper (its monocular depth leaves no holes); ours, measured on the living room.
+    # Not in the paper (its monocular depth leaves no holes); ours, measured on the living and
+    # office rooms (cpu preset, weight-free stereo): see planes.near_measured.
     near_measured_distance: float = Field(
         0.025,
         ge=0.0,
-        description="FILLED pixels within this fraction of the image's longer side of a measured "
-        "pixel of their own fine superpixel supervise (NEAR_MEASURED); 0 turns it off. Living room, "
-        "views stereo left 72-80 % bare: supervised share +5 to +23 points at 2-7 % mean AbsRel.",
+        description="FILLED pixels within this fraction of the image's longer side (16 px at 640) of a "
+        "measured pixel of their own fine superpixel supervise (NEAR_MEASURED); 0 turns it off. "
+        "Living room: +3 to +13 points of supervised pixels per view at 2-7 % mean AbsRel; office: "
+        "+1 to +20 points at 4-15 %; twice 16 px added 2-6 points more at up to 18 %.",
     )
     near_measured_min_share: float = Field(
         0.3,
         ge=0.0,
         le=1.0,
         description="... when the superpixel is measured on at least this share of its pixels (at 0.05 "
-        "a mostly bare superpixel spanning the dresser and the wall behind it, view 0070, took 44 % "
-        "off depth) ...",
+        "a mostly bare superpixel spanning the dresser and the wall behind it, living view 0070, took "
+        "44 % off depth) ...",
     )
     near_measured_min_pixels: int = Field(50, ge=1, description="... and on at least this many.")
     near_measured_superpixel_scale: float = Field(
