@@ -50,8 +50,13 @@ def test_surface_normals_of_a_plane_seen_in_depth(seed):
     gen = torch.Generator().manual_seed(seed)
     height, width, focal = 24, 32, 30.0
     K = torch.tensor([[focal, 0, 15.5], [0, focal * 1.1, 11.5], [0, 0, 1]], dtype=torch.float64)
-    normal = torch.randn(3, generator=gen, dtype=torch.float64)
-    normal[2] = -abs(normal[2]) - 1.0  # facing the camera
+    # Facing the camera, tilted up to 45 degrees: with the view's half-diagonal of about 33
+    # degrees every pixel's ray meets the plane in front (an unbounded tilt drew planes seen
+    # edge-on, behind the camera at the image corners: seed 553579740).
+    direction = torch.randn(2, generator=gen, dtype=torch.float64)
+    tilt = torch.rand((), generator=gen, dtype=torch.float64) * torch.pi / 4
+    xy = direction / direction.norm() * torch.tan(tilt)
+    normal = torch.cat([xy, torch.tensor([-1.0], dtype=torch.float64)])
     normal = normal / normal.norm()
     offset = -3.0  # plane n . X = offset, in front of the camera
     ys, xs = torch.meshgrid(torch.arange(height, dtype=torch.float64), torch.arange(width, dtype=torch.float64), indexing="ij")
